@@ -5,6 +5,7 @@
   (publish, latest-value slots, bounded queues, queryables, counters), ``add_bus_arguments``;
 * :mod:`loadcam.bus.monitor` — ``loadcam monitor`` (ground table, ``--json``, ``--record``,
   ``--replay``);
-* :mod:`loadcam.bus.tune` — ``loadcam tune`` (HSV proposal, contact sheet, online apply);
+* :mod:`loadcam.bus.tune` — ``loadcam tune`` (the command: YAML save, online apply; the HSV
+  maths is :mod:`loadcam.detect.tuning`);
 * :mod:`loadcam.bus.security` — the secured ground link (deployment).
 """

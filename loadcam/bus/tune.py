@@ -8,7 +8,7 @@ Offline, on an image, a recording or a video::
     loadcam tune --source video:run.mp4 --hsv-lo 0,0,0 --hsv-hi 179,255,70 --sheet s.png
 
 ``--roi``/``--pixel`` take the pixels of the load in one frame and propose bounds
-(:func:`propose_hsv`: robust percentiles with a margin; hue on the circle, so a red load
+(:func:`loadcam.detect.tuning.propose_hsv`: robust percentiles with a margin; hue on the circle, so a red load
 gives a wrapping range ``hsv_lo[0] > hsv_hi[0]``; hue left open for unsaturated loads and
 saturation left open in the dark, where they are noise). The proposal (or explicit
 ``--hsv-lo/--hsv-hi``) is run through the real tracker over the recording, and the command
@@ -36,192 +36,24 @@ import re
 import sys
 import tempfile
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import cv2
-import numpy as np
 
-from loadcam.config import Config, ConfigError, DetectConfig, load_config, to_dict
+from loadcam.config import Config, ConfigError, load_config, to_dict
+from loadcam.detect.tuning import (
+    HSV,
+    contact_sheet,
+    disc_pixels,
+    evaluate,
+    propose_hsv,
+    region_pixels,
+)
+from loadcam.track.pipeline import Tracker
 
-HSV = list[int]
-HUE_PERIOD = 180  # OpenCV 8-bit hue: 0..179
-# How far beyond the sample's percentiles the bounds go (H, S, V).
-DEFAULT_MARGIN = (6, 40, 40)
-LOW_SATURATION = 50  # median S below this: the hue is noise, leave it open
-DARK = 50  # median V below this: the saturation is noise, leave it open
 _IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
-
-
-# --------------------------------------------------------------------------- the proposal
-
-
-def _hue_bounds(hue: np.ndarray, lo_pct: float, hi_pct: float, margin: int) -> tuple[int, int]:
-    """Hue bounds on the circle: percentiles of the offsets from the circular mean."""
-    ang = hue.astype(np.float64) * (2.0 * math.pi / HUE_PERIOD)
-    mean = math.atan2(float(np.sin(ang).mean()), float(np.cos(ang).mean()))
-    centre = mean * HUE_PERIOD / (2.0 * math.pi)
-    off = (hue.astype(np.float64) - centre + HUE_PERIOD / 2) % HUE_PERIOD - HUE_PERIOD / 2
-    a = float(np.percentile(off, lo_pct)) - margin
-    b = float(np.percentile(off, hi_pct)) + margin
-    if b - a >= HUE_PERIOD - 1:
-        return 0, HUE_PERIOD - 1
-    lo = math.floor(centre + a) % HUE_PERIOD
-    hi = math.ceil(centre + b) % HUE_PERIOD
-    return int(lo), int(hi)
-
-
-def propose_hsv(
-    hsv_pixels: np.ndarray,
-    *,
-    lo_pct: float = 2.0,
-    hi_pct: float = 98.0,
-    margin: tuple[int, int, int] = DEFAULT_MARGIN,
-) -> tuple[HSV, HSV]:
-    """HSV bounds covering the sample (N x 3 OpenCV HSV pixels) robustly.
-
-    Percentiles ``lo_pct..hi_pct`` widened by ``margin``; hue handled on the circle (the
-    result wraps, ``lo[0] > hi[0]``, for red); hue left at 0..179 when the sample is
-    unsaturated (median S < 50) or spread over most of the circle; saturation left at
-    0..255 when the sample is dark (median V < 50)."""
-    px = np.asarray(hsv_pixels).reshape(-1, 3)
-    if px.shape[0] == 0:
-        raise ValueError("no pixels to propose HSV bounds from")
-    h, s, v = px[:, 0], px[:, 1].astype(np.float64), px[:, 2].astype(np.float64)
-
-    def clip(x: float, top: int) -> int:
-        return int(min(max(round(x), 0), top))
-
-    s_lo = clip(np.percentile(s, lo_pct) - margin[1], 255)
-    s_hi = clip(np.percentile(s, hi_pct) + margin[1], 255)
-    v_lo = clip(np.percentile(v, lo_pct) - margin[2], 255)
-    v_hi = clip(np.percentile(v, hi_pct) + margin[2], 255)
-    if float(np.median(s)) < LOW_SATURATION:
-        h_lo, h_hi = 0, HUE_PERIOD - 1
-    else:
-        h_lo, h_hi = _hue_bounds(h, lo_pct, hi_pct, margin[0])
-    if float(np.median(v)) < DARK:
-        s_lo, s_hi = 0, 255
-    return [h_lo, s_lo, v_lo], [h_hi, s_hi, v_hi]
-
-
-def region_pixels(image_bgr: np.ndarray, roi: tuple[int, int, int, int]) -> np.ndarray:
-    """The HSV pixels of ``roi`` (x, y, w, h), clipped to the image."""
-    x, y, w, h = roi
-    H, W = image_bgr.shape[:2]
-    x0, y0, x1, y1 = max(x, 0), max(y, 0), min(x + w, W), min(y + h, H)
-    if x1 <= x0 or y1 <= y0:
-        raise ValueError(f"region {roi} lies outside the {W}x{H} image")
-    hsv = cv2.cvtColor(image_bgr[y0:y1, x0:x1], cv2.COLOR_BGR2HSV)
-    return hsv.reshape(-1, 3)
-
-
-def disc_pixels(image_bgr: np.ndarray, u: float, v: float, radius: float) -> np.ndarray:
-    """The HSV pixels within ``radius`` of (u, v)."""
-    H, W = image_bgr.shape[:2]
-    if not (0 <= u < W and 0 <= v < H):
-        raise ValueError(f"pixel ({u:g}, {v:g}) lies outside the {W}x{H} image")
-    mask = np.zeros((H, W), np.uint8)
-    cv2.circle(mask, (round(u), round(v)), max(1, round(radius)), 255, -1)
-    hsv = cv2.cvtColor(image_bgr, cv2.COLOR_BGR2HSV)
-    return hsv[mask > 0]
-
-
-# --------------------------------------------------------------------------- evaluation
-
-
-@dataclass
-class Evaluation:
-    frames: int = 0
-    detected: int = 0
-    valid: int = 0
-    visible: int = 0  # frames whose truth says the load is visible
-    detected_visible: int = 0
-    detected_hidden: int = 0  # detections on frames where the load is not visible
-
-    def rate(self) -> float:
-        return self.detected / self.frames if self.frames else 0.0
-
-    def summary(self) -> str:
-        text = f"detected in {self.detected}/{self.frames} frames ({100.0 * self.rate():.1f}%)"
-        if self.visible:
-            hidden = self.frames - self.visible
-            text += (
-                f"; load visible in {self.visible}: detected {self.detected_visible} "
-                f"({100.0 * self.detected_visible / self.visible:.1f}%); "
-                f"false detections {self.detected_hidden}/{hidden}"
-            )
-        return text
-
-
-def evaluate(frames: Sequence[Any], cfg: Config) -> tuple[Evaluation, list[dict[str, Any]]]:
-    """Run the real tracker with ``cfg`` over ``frames``; the tally and every message."""
-    from loadcam.track.pipeline import Tracker
-
-    tracker = Tracker(cfg)
-    ev = Evaluation()
-    msgs = []
-    for frame in frames:
-        msg = tracker.process(frame)
-        msgs.append(msg)
-        ev.frames += 1
-        found = msg["pixel"] is not None
-        ev.detected += found
-        ev.valid += bool(msg["valid"])
-        truth = frame.truth or {}
-        if "visible" in truth:
-            if truth["visible"]:
-                ev.visible += 1
-                ev.detected_visible += found
-            else:
-                ev.detected_hidden += found
-    return ev, msgs
-
-
-def contact_sheet(
-    frames: Sequence[Any],
-    msgs: Sequence[dict[str, Any]],
-    params: DetectConfig,
-    *,
-    samples: int = 8,
-    columns: int = 4,
-    width: int = 320,
-) -> np.ndarray:
-    """A grid of ``samples`` frames (evenly spaced) with the mask tinted red and the
-    detection drawn (green when valid), each labelled with its seq and result."""
-    from loadcam.detect import open_mask, threshold
-
-    if not frames:
-        raise ValueError("no frames for a contact sheet")
-    n = min(samples, len(frames))
-    idx = sorted({round(i * (len(frames) - 1) / max(n - 1, 1)) for i in range(n)})
-    tiles = []
-    for i in idx:
-        image = frames[i].image
-        mask = open_mask(threshold(image, params), params)
-        over = image.copy()
-        over[mask > 0] = (0.4 * over[mask > 0] + 0.6 * np.array([0, 0, 255])).astype(np.uint8)
-        msg = msgs[i]
-        if msg["pixel"] is not None:
-            u, v = (round(c) for c in msg["pixel"])
-            colour = (0, 255, 0) if msg["valid"] else (0, 255, 255)
-            r = max(4, round(math.sqrt(max(float(msg["area_px"]), 1.0) / math.pi)))
-            cv2.circle(over, (u, v), r + 3, colour, 2, cv2.LINE_AA)
-        scale = width / over.shape[1]
-        tile = cv2.resize(over, (width, round(over.shape[0] * scale)), interpolation=cv2.INTER_AREA)
-        label = f"#{frames[i].seq} {msg['reason'] if not msg['valid'] else 'ok'}"
-        cv2.putText(tile, label, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 3)
-        cv2.putText(tile, label, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1)
-        tiles.append(tile)
-    h = max(t.shape[0] for t in tiles)
-    rows = []
-    for r in range(0, len(tiles), columns):
-        row = [np.pad(t, ((0, h - t.shape[0]), (0, 0), (0, 0))) for t in tiles[r : r + columns]]
-        row += [np.zeros((h, width, 3), np.uint8)] * (columns - len(row))
-        rows.append(np.hstack(row))
-    return np.vstack(rows)
-
 
 # --------------------------------------------------------------------------- saving
 
@@ -544,7 +376,7 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
             flush=True,
         )
-        ev, msgs = evaluate(frames, cfg)
+        ev, msgs = evaluate(frames, Tracker(cfg).process)
         print(f"tune: {ev.summary()}")
         if args.sheet:
             sheet = contact_sheet(frames, msgs, detect, samples=args.samples)

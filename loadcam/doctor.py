@@ -66,10 +66,18 @@ ARMING_FIXES: dict[str, str] = {
     "REBOOT_REQD": "reboot the FC to apply its settings",
     "NO_ACC_CAL": "calibrate the accelerometer (configurator Setup tab)",
     "MOTOR_PROTO": "set a motor protocol (configurator Motors tab)",
-    "ARMSWITCH": "the arm switch was on at power-up: cycle it off",
+    "ARMSWITCH": "the arm switch was on while arming was blocked: cycle it off",
+    "ARM_SWITCH": "the arm switch was on while arming was blocked: cycle it off",
+    "FLIP_SWITCH": "the crash-flip switch is on",
+    "ALT_HOLD_SW": "the altitude-hold switch is on",
+    "POS_HOLD_SW": "the position-hold switch is on",
+    "AUTOPILOT_SW": "an autopilot mode switch is on",
 }
 # Flags that only say "no RC yet" before loadcam control streams RC: expected while idle.
-IDLE_FLAGS = frozenset({"RXLOSS", "FAILSAFE", "BOOTGRACE", "ARMSWITCH", "NOPREARM"})
+# The ARM-switch flag is ARMSWITCH up to Betaflight 4.5 and ARM_SWITCH since 2025.12.
+IDLE_FLAGS = frozenset(
+    {"RXLOSS", "FAILSAFE", "BOOTGRACE", "ARMSWITCH", "ARM_SWITCH", "NOT_DISARMED", "NOPREARM"}
+)
 
 
 @dataclass(frozen=True)

@@ -62,7 +62,8 @@ GOLDEN = [
     (FcVersion(4, 5, 1), 3, H("040501"), 0x00, 0xE7),
     # cycle 125 µs | i2c 0 | sensors 0x2b (acc, baro, gps, gyro) | modes 1 (ARM) | profile 0 |
     # load 12 % | gyro cycle 0 | 0 extra mode bytes | 29 flag names | flags 0x10000084 =
-    # RXLOSS (bit 2), THROTTLE (7), ARMSWITCH (28) | config state 0 | CPU 40 °C.
+    # RXLOSS (bit 2), THROTTLE (7), bit 28 = ARM_SWITCH in the 29-flag table (Betaflight
+    # 2025.12, API 1.47) | config state 0 | CPU 40 °C.
     (
         Status(125, 0, 0x2B, 1, 0, 12, 29, 0x10000084, False, 40),
         101,
@@ -70,7 +71,7 @@ GOLDEN = [
         0x87,
         0x59,
     ),
-    # acc (0, 0, 512 = 1 g) | gyro (1, -1, 0) deg/s | mag 0.
+    # acc (0, 0, 512 = 1 g before 4.5) | gyro (1, -1, 0) counts | mag 0.
     (
         RawImu((0, 0, 512), (1, -1, 0), (0, 0, 0)),
         102,
@@ -182,9 +183,9 @@ def test_golden_v2_over_v1() -> None:
 def test_status_names_and_short_layouts() -> None:
     status = GOLDEN[3][0]
     assert isinstance(status, Status)
-    assert status.arming_disable_names == ["RXLOSS", "THROTTLE", "ARMSWITCH"]
+    assert status.arming_disable_names == ["RXLOSS", "THROTTLE", "ARM_SWITCH"]
     assert status.armed
-    assert len(ARMING_DISABLE_FLAG_NAMES) == 29
+    assert len(ARMING_DISABLE_FLAG_NAMES) == 30  # the newest table (API 1.48+)
     # iNAV / MultiWii send only the first 11 bytes: no arming flags, not an error.
     legacy = Status.decode(H("7d0000002b000000000000"))
     assert legacy.arming_disable_flags is None and legacy.arming_disable_names is None

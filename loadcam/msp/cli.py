@@ -21,7 +21,7 @@ from collections.abc import Callable
 from typing import Any, TypeVar
 
 from loadcam.msp.client import MspClient, client_from_config
-from loadcam.msp.errors import MspError, MspErrorReply, MspLinkDown, MspTimeout
+from loadcam.msp.errors import MspDecodeError, MspError, MspErrorReply, MspLinkDown, MspTimeout
 from loadcam.msp.messages import Status, attitude_from_msp
 from loadcam.msp.transport import URL_FORMS, parse_url
 
@@ -63,11 +63,14 @@ def _deg(rad: float) -> float:
     return round(math.degrees(rad), 1)
 
 
-def _optional(fn: Callable[[], T]) -> T | None:
-    """A query some firmware may refuse (``!``): None instead of failing the command."""
+def _optional(fn: Callable[[], T], problems: list[str]) -> T | None:
+    """A query the firmware may refuse (``!``) or answer in a layout loadcam cannot read
+    (too short): None, with the reason added to ``problems``, instead of failing the
+    command. Timeouts and a lost link still end it."""
     try:
         return fn()
-    except MspErrorReply:
+    except (MspErrorReply, MspDecodeError) as exc:
+        problems.append(str(exc))
         return None
 
 
@@ -113,14 +116,18 @@ def _open(args: argparse.Namespace) -> MspClient:
 
 
 def _info(client: MspClient) -> dict[str, Any]:
+    """Everything fc-info shows. Only MSP_API_VERSION must be answered; any other reply the
+    firmware refuses or sends too short is reported as not available, with the reason in
+    ``problems``."""
+    problems: list[str] = []
     api = client.api_version()
-    variant = _optional(client.fc_variant)
-    version = _optional(client.fc_version)
-    status = _optional(client.status)
-    att_msg = client.attitude()
-    att = attitude_from_msp(att_msg)
-    alt = _optional(client.altitude)
-    rc = _optional(client.rc)
+    variant = _optional(client.fc_variant, problems)
+    version = _optional(client.fc_version, problems)
+    status = _optional(client.status, problems)
+    att_msg = _optional(client.attitude, problems)
+    att = attitude_from_msp(att_msg) if att_msg is not None else None
+    alt = _optional(client.altitude, problems)
+    rc = _optional(client.rc, problems)
     return {
         "url": client.name,
         "variant": variant.identifier if variant else None,
@@ -128,38 +135,50 @@ def _info(client: MspClient) -> dict[str, Any]:
         "api_version": str(api),
         "armed": status.armed if status else None,
         "arming_disable_flags": status.arming_disable_names if status else None,
-        "attitude_deg": [_deg(att.roll), _deg(att.pitch), _deg(att.yaw)],
+        "attitude_deg": [_deg(att.roll), _deg(att.pitch), _deg(att.yaw)] if att else None,
         "altitude_m": alt.altitude_m if alt else None,
         "vario_m_s": alt.vario_m_s if alt else None,
         "rc_us": list(rc.channels_us) if rc else None,
         "status_text": _status_text(status),
+        "problems": problems,
         "link_state": client.link_state,
         "counters": client.counters,
     }
 
 
+def _rc_text(rc: list[int] | None) -> str:
+    """MSP_RC in words; Betaflight answers an empty list when MSP is not its receiver."""
+    if rc is None:
+        return "not reported"
+    if not rc:
+        return "no channels (the FC's receiver is not MSP: set `feature RX_MSP`)"
+    names = ("roll", "pitch", "yaw", "throttle")
+    text = "  ".join(f"{n} {v}" for n, v in zip(names, rc, strict=False))
+    if len(rc) > 4:
+        text += f"  aux {' '.join(str(v) for v in rc[4:])}"
+    return text
+
+
 def _print_info(info: dict[str, Any]) -> None:
-    r, p, y = info["attitude_deg"]
     alt = (
         "not reported"
         if info["altitude_m"] is None
         else f"{info['altitude_m']:.2f} m (vario {info['vario_m_s']:+.2f} m/s)"
     )
-    rc = info["rc_us"]
-    if rc is None:
-        rc_text = "not reported"
+    if info["attitude_deg"] is None:
+        att = "not reported"
     else:
-        rc_text = f"roll {rc[0]}  pitch {rc[1]}  yaw {rc[2]}  throttle {rc[3]}"
-        if len(rc) > 4:
-            rc_text += f"  aux {' '.join(str(v) for v in rc[4:])}"
+        r, p, y = info["attitude_deg"]
+        att = f"roll {r:+.1f}°  pitch {p:+.1f}° (nose up +)  yaw {y:+.1f}°"
     lines = [
         f"flight controller  {info['url']}",
         f"variant            {info['variant'] or '?'} {info['fc_version'] or '?'} (MSP API {info['api_version']})",
         f"status             {info['status_text']}",
-        f"attitude           roll {r:+.1f}°  pitch {p:+.1f}° (nose up +)  yaw {y:+.1f}°",
+        f"attitude           {att}",
         f"altitude           {alt}",
-        f"rc (µs)            {rc_text}",
+        f"rc (µs)            {_rc_text(info['rc_us'])}",
     ]
+    lines += [f"not read           {p}" for p in info["problems"]]
     print("\n".join(lines), flush=True)
 
 
@@ -173,7 +192,7 @@ def _watch(client: MspClient, args: argparse.Namespace) -> int:
             line: dict[str, Any] = {
                 "attitude_deg": [_deg(att.roll), _deg(att.pitch), _deg(att.yaw)]
             }
-        except (MspTimeout, MspLinkDown, MspErrorReply) as exc:
+        except (MspTimeout, MspLinkDown, MspErrorReply, MspDecodeError) as exc:
             line = {"error": str(exc)}
         line["link_state"] = client.link_state
         if args.json:

@@ -17,6 +17,7 @@ not held up by a full timeout on every call.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import threading
 import time
 from collections.abc import Callable, Iterable
@@ -38,6 +39,7 @@ from loadcam.msp.errors import (
     MspTimeout,
     MspValueError,
 )
+from loadcam.msp.firmware import RawImuUnits, raw_imu_units
 from loadcam.msp.messages import (
     Altitude,
     Analog,
@@ -130,6 +132,8 @@ class MspClient:
         self._last_error = "not opened yet"
         self._silent_requests = 0
         self._closed = False
+        self._api: ApiVersion | None = None  # asked once per link-up, for firmware facts
+        self._variant: FcVariant | None = None
         # Start order never matters: a link that cannot open yet is retried on use.
         with self._lock, contextlib.suppress(MspLinkDown):
             self._ensure_link()
@@ -192,6 +196,8 @@ class MspClient:
         self._parser.reset()
         self._queue.clear()
         self._silent_requests = 0
+        self._api = None  # the FC may have been re-flashed while the link was down
+        self._variant = None
         if self._ever_up:
             self._counts["reconnects"] += 1
         self._ever_up = True
@@ -317,16 +323,39 @@ class MspClient:
             raise MspDecodeError(f"{command_name(command)}: {exc}") from None
 
     def api_version(self) -> ApiVersion:
-        return self._typed(Cmd.API_VERSION, ApiVersion.decode)
+        api = self._typed(Cmd.API_VERSION, ApiVersion.decode)
+        self._api = api
+        return api
 
     def fc_variant(self) -> FcVariant:
-        return self._typed(Cmd.FC_VARIANT, FcVariant.decode)
+        variant = self._typed(Cmd.FC_VARIANT, FcVariant.decode)
+        self._variant = variant
+        return variant
+
+    def known_api(self) -> tuple[int, int] | None:
+        """The FC's MSP API version (asked once per link-up), or None if it would not say."""
+        if self._api is None:
+            try:
+                self.api_version()
+            except (MspErrorReply, MspDecodeError, MspTimeout):
+                return None
+        return (self._api.major, self._api.minor) if self._api is not None else None
+
+    def raw_imu_units(self) -> RawImuUnits:
+        """How this FC's MSP_RAW_IMU is scaled (variant and API version, asked once)."""
+        if self._variant is None:
+            with contextlib.suppress(MspErrorReply, MspDecodeError, MspTimeout):
+                self.fc_variant()
+        variant = self._variant.identifier if self._variant is not None else None
+        return raw_imu_units(variant, self.known_api())
 
     def fc_version(self) -> FcVersion:
         return self._typed(Cmd.FC_VERSION, FcVersion.decode)
 
     def status(self) -> Status:
-        return self._typed(Cmd.STATUS, Status.decode)
+        """MSP_STATUS with ``api`` filled in, so its flag names follow the firmware."""
+        status = self._typed(Cmd.STATUS, Status.decode)
+        return dataclasses.replace(status, api=self.known_api())
 
     def raw_imu(self) -> RawImu:
         return self._typed(Cmd.RAW_IMU, RawImu.decode)

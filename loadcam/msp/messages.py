@@ -24,6 +24,11 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 from loadcam.msp.errors import MspDecodeError, MspValueError
+from loadcam.msp.firmware import (
+    LATEST_ARMING_FLAGS,
+    RawImuUnits,
+    arming_flag_names,
+)
 from loadcam.types import Attitude
 
 
@@ -53,51 +58,19 @@ def command_name(command: int) -> str:
         return f"MSP command {command}"
 
 
-# Betaflight src/main/fc/runtime_config.c armingDisableFlagNames[]: bit i of the 32-bit
-# arming-disable word sent in MSP_STATUS / MSP_STATUS_EX is named ARMING_DISABLE_FLAG_NAMES[i].
-ARMING_DISABLE_FLAG_NAMES: tuple[str, ...] = (
-    "NOGYRO",
-    "FAILSAFE",
-    "RXLOSS",
-    "NOT_DISARMED",
-    "BOXFAILSAFE",
-    "RUNAWAY",
-    "CRASH",
-    "THROTTLE",
-    "ANGLE",
-    "BOOTGRACE",
-    "NOPREARM",
-    "LOAD",
-    "CALIB",
-    "CLI",
-    "CMS",
-    "BST",
-    "MSP",
-    "PARALYZE",
-    "GPS",
-    "RESCUE_SW",
-    "DSHOT_TELEM",
-    "REBOOT_REQD",
-    "DSHOT_BBANG",
-    "NO_ACC_CAL",
-    "MOTOR_PROTO",
-    "FLIP_SWITCH",
-    "ALT_HOLD_SW",
-    "POS_HOLD_SW",
-    "ARMSWITCH",
-)
+# Arming-disable flag names follow the firmware release: see loadcam.msp.firmware. These
+# module-level names are the newest table (Betaflight 2026.6.1 / API 1.48 and later).
+ARMING_DISABLE_FLAG_NAMES: tuple[str, ...] = LATEST_ARMING_FLAGS
 ARMING_DISABLE_BIT: dict[str, int] = {n: 1 << i for i, n in enumerate(ARMING_DISABLE_FLAG_NAMES)}
 
 
-def arming_disable_names(flags: int) -> list[str]:
-    """The names of the set bits, lowest (most severe) first; unknown bits as ``BIT<n>``."""
-    names = []
-    for i in range(32):
-        if flags >> i & 1:
-            names.append(
-                ARMING_DISABLE_FLAG_NAMES[i] if i < len(ARMING_DISABLE_FLAG_NAMES) else f"BIT{i}"
-            )
-    return names
+def arming_disable_names(
+    flags: int, api: tuple[int, int] | None = None, count: int | None = None
+) -> list[str]:
+    """The names of the set bits, lowest (most severe) first, in the table of the firmware
+    with MSP API ``api`` reporting ``count`` flags (see
+    :func:`loadcam.msp.firmware.arming_flag_table`); unknown bits as ``BIT<n>``."""
+    return arming_flag_names(flags, api, count)
 
 
 def _need(name: str, payload: bytes, size: int) -> None:
@@ -197,6 +170,9 @@ class Status:
 
     Bit 0 of ``flight_mode_flags`` is ARM on Betaflight (BOXARM is always the first active
     box that ``packFlightModeFlags`` serialises).
+
+    ``api`` (not on the wire) is the MSP API version of the firmware that sent it, when the
+    reader knows it (:meth:`MspClient.status` fills it in): the flag names follow it.
     """
 
     COMMAND: ClassVar[int] = Cmd.STATUS
@@ -211,6 +187,7 @@ class Status:
     reboot_required: bool | None = None
     cpu_temp_c: int | None = None
     extra_mode_bytes: bytes = b""
+    api: tuple[int, int] | None = None
 
     @property
     def armed(self) -> bool:
@@ -218,10 +195,10 @@ class Status:
 
     @property
     def arming_disable_names(self) -> list[str] | None:
-        """Betaflight's names of the arming-disable flags; None when not sent."""
+        """The firmware's names of the arming-disable flags; None when not sent."""
         if self.arming_disable_flags is None:
             return None
-        return arming_disable_names(self.arming_disable_flags)
+        return arming_flag_names(self.arming_disable_flags, self.api, self.arming_disable_count)
 
     def encode(self, ex: bool = False) -> bytes:
         out = bytearray(
@@ -276,17 +253,31 @@ class Status:
 
 @dataclass(frozen=True)
 class RawImu:
-    """MSP_RAW_IMU (102): 9 × i16: accelerometer (Betaflight scales so 1 g ≈ 512), gyro
-    (deg/s), magnetometer (raw ADC), each x, y, z in the board frame."""
+    """MSP_RAW_IMU (102): 9 × i16 in the firmware's raw units, board frame, x y z each:
+    accelerometer, gyro, magnetometer. The units depend on the firmware
+    (:func:`loadcam.msp.firmware.raw_imu_units`): Betaflight sends the gyro in sensor counts
+    (2000/32768 deg/s each, not deg/s), the accelerometer at 512 per g before 4.5 and in the
+    sensor's own counts since (e.g. 2048 or 256 per g). Use :meth:`gyro_deg_s` and
+    :meth:`acc_g` with the units of the firmware that sent it."""
 
     COMMAND: ClassVar[int] = Cmd.RAW_IMU
     acc: tuple[int, int, int]
-    gyro_deg_s: tuple[int, int, int]
+    gyro: tuple[int, int, int]
     mag: tuple[int, int, int]
     _S: ClassVar[struct.Struct] = struct.Struct("<9h")
 
+    def gyro_deg_s(self, units: RawImuUnits) -> tuple[float, float, float]:
+        k = units.gyro_deg_s_per_count
+        return (self.gyro[0] * k, self.gyro[1] * k, self.gyro[2] * k)
+
+    def acc_g(self, units: RawImuUnits) -> tuple[float, float, float]:
+        """Specific force in g. With units that do not know the sensor's scale the vector is
+        normalised to 1 g (only its direction is known: right at rest, not in flight)."""
+        scale = units.acc_counts_per_g or math.hypot(*self.acc) or 1.0
+        return (self.acc[0] / scale, self.acc[1] / scale, self.acc[2] / scale)
+
     def encode(self) -> bytes:
-        return self._S.pack(*self.acc, *self.gyro_deg_s, *self.mag)
+        return self._S.pack(*self.acc, *self.gyro, *self.mag)
 
     @classmethod
     def decode(cls, payload: bytes) -> RawImu:

@@ -12,8 +12,10 @@ Behaviour (Betaflight 4.x defaults; see docs/fc-setup.md for the sources):
 * Arming only through the ARM switch (AUX ``arm_aux`` above ``arm_threshold_us``), with
   throttle below ``throttle_arm_max_us`` and the vehicle within ``max_tilt_deg`` of level.
   Each refusal is a Betaflight arming-disable flag in MSP_STATUS (THROTTLE, ANGLE, RXLOSS,
-  FAILSAFE); a switch already on while arming is refused latches ARMSWITCH until it is
-  turned off, so a quad never arms by surprise when the last blocker clears.
+  FAILSAFE); a switch already on while arming is refused latches the ARM-switch flag
+  (the last bit: ARMSWITCH up to 4.5, ARM_SWITCH since) until it is turned off, so a quad
+  never arms by surprise when the last blocker clears. Flag bits and MSP_RAW_IMU units
+  follow the emulated release (``api_version``, see :mod:`loadcam.msp.firmware`).
 
 Times come from ``clock`` (seconds, monotonic; the simulator may hand in its sim clock);
 the state is evaluated whenever it is read or a frame arrives, so no thread is needed for
@@ -35,8 +37,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from loadcam.msp.codec import Direction, MspFrame, MspParser, encode_frame
+from loadcam.msp.firmware import GYRO_SCALE_2000DPS, arming_flag_bit, arming_flag_table
 from loadcam.msp.messages import (
-    ARMING_DISABLE_BIT,
     MAX_RC_CHANNELS,
     Altitude,
     Analog,
@@ -50,7 +52,6 @@ from loadcam.msp.messages import (
     Rc,
     RcCommand,
     Status,
-    arming_disable_names,
     msp_from_attitude,
     parse_rcmap,
 )
@@ -103,10 +104,17 @@ class SimFcState:
     motors_us: tuple[int, ...]
     last_frame_age_s: float | None
     frames_rx: int
+    flag_table: tuple[str, ...] = ()
 
     @property
     def arming_disable_names(self) -> list[str]:
-        return arming_disable_names(self.arming_disable_flags)
+        """The set flags, named as the emulated firmware release names them."""
+        t = self.flag_table
+        return [
+            t[i] if i < len(t) else f"BIT{i}"
+            for i in range(32)
+            if self.arming_disable_flags >> i & 1
+        ]
 
     @property
     def throttle_us(self) -> int:
@@ -147,6 +155,15 @@ class SimFlightController:
         self.variant = FcVariant(variant)
         self.fc_version = FcVersion(*fc_version)
         self.api_version = ApiVersion(0, *api_version)
+        # The arming-disable table of the emulated release (bit positions move between them).
+        self.flag_table = arming_flag_table(api_version)
+        self._bit = {
+            name: arming_flag_bit(name, api_version)
+            for name in ("RXLOSS", "FAILSAFE", "THROTTLE", "ANGLE", "ARM_SWITCH")
+        }
+        # MSP_RAW_IMU accelerometer counts per g: Betaflight 4.5+ (API 1.46) sends the
+        # sensor's own counts (2048 per g on a ±16 g IMU), older releases 512 per g.
+        self.acc_counts_per_g = 2048 if api_version >= (1, 46) else 512
         self._lock = threading.RLock()
         self._vehicle = VehicleState()
         self._raw: tuple[int, ...] = (0,) * MAX_RC_CHANNELS  # internal order, as received
@@ -240,6 +257,7 @@ class SimFlightController:
                 motors_us=self._motors(rc),
                 last_frame_age_s=age,
                 frames_rx=self.counters["rc_frames"],
+                flag_table=self.flag_table,
             )
 
     # ------------------------------------------------------------------ rules
@@ -296,20 +314,20 @@ class SimFlightController:
             self.counters["disarms"] += 1
         flags = 0
         if self._last_frame_t is None or not rx_ok:
-            flags |= ARMING_DISABLE_BIT["RXLOSS"]
+            flags |= self._bit["RXLOSS"]
         if self._failsafe:
-            flags |= ARMING_DISABLE_BIT["FAILSAFE"]
+            flags |= self._bit["FAILSAFE"]
         if not self._armed:
             if rc[3] >= self.throttle_arm_max_us or rc[3] < RX_VALID_MIN_US:
-                flags |= ARMING_DISABLE_BIT["THROTTLE"]
+                flags |= self._bit["THROTTLE"]
             if self._tilt_deg() > self.max_tilt_deg:
-                flags |= ARMING_DISABLE_BIT["ANGLE"]
+                flags |= self._bit["ANGLE"]
         if not switch_on:
             self._arm_switch_latched = False
         elif not self._armed and (flags or self._arm_switch_latched):
             self._arm_switch_latched = True
         if self._arm_switch_latched:
-            flags |= ARMING_DISABLE_BIT["ARMSWITCH"]
+            flags |= self._bit["ARM_SWITCH"]
         if not self._armed and switch_on and not flags:
             self._armed = True
             self.counters["arms"] += 1
@@ -394,6 +412,7 @@ class SimFlightController:
                 arming_disable_flags=self._flags,
                 reboot_required=False,
                 cpu_temp_c=40,
+                arming_disable_count=len(self.flag_table),
             )
             return status.encode(ex=command == Cmd.STATUS_EX)
         if command == Cmd.ATTITUDE:
@@ -426,8 +445,10 @@ class SimFlightController:
             ).encode()
         if command == Cmd.RAW_IMU:
             g = self._gravity_body()
-            acc = (round(g[0] * 512), round(g[1] * 512), round(g[2] * 512))
-            return RawImu(acc, v.gyro_deg_s, (0, 0, 0)).encode()
+            k = self.acc_counts_per_g
+            acc = (_i16(g[0] * k), _i16(g[1] * k), _i16(g[2] * k))
+            gyro = tuple(_i16(w / GYRO_SCALE_2000DPS) for w in v.gyro_deg_s)
+            return RawImu(acc, (gyro[0], gyro[1], gyro[2]), (0, 0, 0)).encode()
         self.counters["unknown_commands"] += 1
         return None
 

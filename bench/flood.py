@@ -42,6 +42,7 @@ import zenoh
 
 from loadcam.bus.session import Bus, LatestSlot, open_session
 from loadcam.config import BusConfig
+from loadcam.schema import to_dict
 
 VID = "flood"
 BAD: list[bytes] = [
@@ -103,7 +104,7 @@ def snapshot(slot: LatestSlot, counts: Counts) -> tuple[int, int, int]:
     item = slot.get_received()
     if item is None or item.msg is None:
         return 0, 0, 0
-    work, counted = counts(item.msg)
+    work, counted = counts(to_dict(item.msg))
     return item.t_rx_ns, work, counted
 
 

@@ -46,6 +46,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from loadcam import schema
 from loadcam.config import Config, load_config, to_dict
 
 VID = "soak"
@@ -224,8 +225,8 @@ def main() -> int:
     def poll_status() -> None:
         nonlocal last_control_status
         for item in statuses.drain():
-            if item.msg is not None and item.msg.get("process") == "control":
-                last_control_status = item.msg
+            if item.msg is not None and item.msg.process == "control":
+                last_control_status = schema.to_dict(item.msg)
 
     def wait_for(cond: Any, timeout_s: float, what: str) -> None:
         deadline = time.monotonic() + timeout_s

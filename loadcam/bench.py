@@ -15,6 +15,8 @@ import platform
 import sys
 from pathlib import Path
 
+from loadcam.errors import CliError
+
 BENCHMARKS: dict[str, str] = {
     "vision": "detection speed (full frame vs a plain six-step baseline, ROI) and geometry cost",
     "accuracy": "swing-angle accuracy and detection recall on synthetic scenes and recordings",
@@ -37,7 +39,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from loadcam.cli import CliError
 
     names = args.names or list(BENCHMARKS)
     unknown = [n for n in names if n not in BENCHMARKS]

@@ -14,7 +14,8 @@ import sys
 from collections.abc import Sequence
 
 from loadcam import __version__
-from loadcam.config import ConfigError
+from loadcam.errors import CliError as CliError  # re-exported
+from loadcam.errors import ConfigError
 
 # name -> (module, one-line help)
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
@@ -34,10 +35,6 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "keys": ("loadcam.keys", "generate TLS keys and certificates for the ground link"),
     "gateway": ("loadcam.bus.security", "run the drone's secured ground gateway (TLS, auth, ACL)"),
 }
-
-
-class CliError(Exception):
-    """A reason to stop a command with a one-line message and a non-zero exit."""
 
 
 def _add(sub: argparse._SubParsersAction, name: str, module: str, help_text: str) -> None:

@@ -24,12 +24,11 @@ from typing import Any
 
 import yaml
 
+from loadcam.errors import ConfigError as ConfigError  # re-exported for callers of load_config
+from loadcam.schema import SELECTABLE_MODES
+
 VEHICLE_ID_RE = re.compile(r"^[a-z0-9_-]+$")
-CONTROL_MODES = ("manual", "position_hold", "swing_free_loiter", "swing_free_trajectory")
-
-
-class ConfigError(ValueError):
-    """A configuration value that is not allowed; the message names key, value and rule."""
+CONTROL_MODES = tuple(str(m) for m in SELECTABLE_MODES)
 
 
 def key(

@@ -34,6 +34,7 @@ from pathlib import Path
 from typing import Any
 
 from loadcam.config import CameraConfig, Config, ConfigError, load_config
+from loadcam.errors import CliError
 
 LEVELS = ("OK", "WARN", "FAIL")
 # Stick values of the receiver probe: distinct, so a permuted channel order is recognisable;
@@ -643,7 +644,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from loadcam.cli import CliError
 
     if not (args.timeout > 0 and math.isfinite(args.timeout)):
         raise CliError(f"--timeout must be a positive number of seconds, got {args.timeout}")

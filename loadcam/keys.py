@@ -28,6 +28,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from loadcam.config import VEHICLE_ID_RE
+from loadcam.errors import CliError
 
 GROUND_USER = "ground"
 DEFAULT_DAYS = 825
@@ -270,7 +271,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from loadcam.cli import CliError
 
     if not 1 <= args.days <= 36500:
         raise CliError(f"--days must be in 1..36500, got {args.days}")

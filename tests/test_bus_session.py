@@ -24,6 +24,7 @@ from loadcam.bus.session import (
     open_session,
 )
 from loadcam.config import BusConfig, Config
+from loadcam.schema import VehicleAttitude
 
 ATT = {"roll_rad": 0.1, "pitch_rad": -0.2, "yaw_rad": 3.0}
 
@@ -72,7 +73,7 @@ def test_publish_latest_age_and_staleness(pair):
     got = publish_until(a, "vehicle/attitude", ATT, slot)
     assert got is not None and got.vehicle_id == "v1" and got.topic == "vehicle/attitude"
     msg = slot.get()
-    assert msg is not None and msg["roll_rad"] == 0.1 and msg["schema"] == topics.SCHEMA
+    assert isinstance(msg, VehicleAttitude) and msg.roll_rad == 0.1 and msg.t_ns > 0
     assert 0 <= slot.age_s() < slot.stale_after_s
     # Stale is judged from the topic table: 3 periods of 100 Hz.
     assert slot.stale_after_s == pytest.approx(0.03)
@@ -90,7 +91,7 @@ def test_other_vehicle_is_not_mixed_in(pair):
         publish_until(a, "vehicle/attitude", {**ATT, "yaw_rad": 1.0}, other, vehicle_id="v2")
         is not None
     )
-    assert other.get()["yaw_rad"] == 1.0  # type: ignore[index]
+    assert other.get().yaw_rad == 1.0
 
 
 @pytest.mark.parametrize(

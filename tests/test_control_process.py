@@ -111,7 +111,7 @@ class Ground:
 
 def fresh_pose(state: dict) -> bool:
     """The controller has a pose it can use (an arm command is refused without one)."""
-    return bool(state["pose_ned_m"]) and "pose_stale" not in state["flags"]
+    return bool(state.pose_ned_m) and "pose_stale" not in state.flags
 
 
 def stop(proc: subprocess.Popen, sig=signal.SIGINT) -> str:
@@ -142,7 +142,7 @@ def test_controller_process_over_pty_and_zenoh(tmp_path):
         ground.put("control/mode", {"mode": "position_hold"})
         ground.put("control/arm", {"arm": True})
         ground.wait(lambda: fc.armed, 15, lambda: f"the simulated FC to arm ({fc.state()})")
-        ground.wait(lambda: (s := ground.status.get()) and s["fc_armed"], 5, "fc_armed in status")
+        ground.wait(lambda: (s := ground.status.get()) and s.fc_armed, 5, "fc_armed in status")
 
         def rc_after(setpoint, axis, pred, what):
             ground.put("control/setpoint", {"pos_ned_m": setpoint})
@@ -165,17 +165,19 @@ def test_controller_process_over_pty_and_zenoh(tmp_path):
         # the attitude read over MSP is republished in loadcam's convention (pitch nose up +)
         fc.set_vehicle_state(attitude=Attitude(0.1, 0.2, 0.3))
         att = ground.wait(
-            lambda: (a := ground.attitude.get()) and abs(a["pitch_rad"] - 0.2) < 0.002 and a,
+            lambda: (a := ground.attitude.get()) and abs(a.pitch_rad - 0.2) < 0.002 and a,
             5,
             "vehicle/attitude",
         )
-        assert att["roll_rad"] == pytest.approx(0.1, abs=0.002)
+        assert att.roll_rad == pytest.approx(0.1, abs=0.002)
 
         # bad input is rejected with a counted reason; the loop keeps running. The bus
         # drops what is malformed as a message (bad_type); the controller what it cannot use.
         bad_pose = {"schema": 1, "t_ns": 1, "pos_ned_m": [0, 0], "yaw_rad": 0}
         ground.bus.put_raw("vehicle/pose", json.dumps(bad_pose).encode())
-        ground.put("control/mode", {"mode": "hover"})
+        # (publish checks what it sends, so a bad mode goes out as raw bytes)
+        bad_mode = {"schema": 1, "t_ns": 1, "mode": "hover"}
+        ground.bus.put_raw("control/mode", json.dumps(bad_mode).encode())
         load_above = {
             "seq": 1,
             "t_capture_ns": 1,
@@ -193,48 +195,46 @@ def test_controller_process_over_pty_and_zenoh(tmp_path):
         status = ground.wait(
             lambda: (
                 (s := ground.status.get())
-                and s["counters"]["bus"]["dropped"].get("bad_type", 0) >= 2
-                and s["counters"].get("bad_load", 0) >= 1
-                and s["counters"].get("pose_jump", 0) >= 1
+                and s.counters["bus"]["dropped"].get("bad_type", 0) >= 2
+                and s.counters.get("bad_load", 0) >= 1
+                and s.counters.get("pose_jump", 0) >= 1
                 and s
             ),
             5,
             f"rejection counters in status: {ground.status.get()}",
         )
-        assert status["process"] == "control" and status["link_state"] == "up"
-        assert status["counters"]["msp"]["frames_tx"] > 0
+        assert status.process == "control" and status.link_state == "up"
+        assert status.counters["msp"]["frames_tx"] > 0
         assert fc.armed
 
         # pose lost: failsafe, level and hover, reason published
         ground.pose_on = False
         st = ground.wait(
-            lambda: (s := ground.state.get()) and s["mode"] == "failsafe" and s,
+            lambda: (s := ground.state.get()) and s.mode == "failsafe" and s,
             5,
             "failsafe on a stale pose",
         )
-        assert "pose_stale" in st["flags"]
-        causes = [
-            e["cause"] for item in ground.states.drain() for e in (item.msg or {}).get("events", [])
-        ]
+        assert "pose_stale" in st.flags
+        causes = [e["cause"] for item in ground.states.drain() for e in (item.msg.events or [])]
         assert "pose_stale" in causes
         ground.wait(lambda: fc.last_rc().pitch == 1500 and fc.last_rc().roll == 1500, 5, "level")
 
         # the pose back: position hold where the vehicle is
         ground.pose_on = True
         ground.wait(
-            lambda: (s := ground.state.get()) and s["mode"] == "position_hold", 5, "pose_restored"
+            lambda: (s := ground.state.get()) and s.mode == "position_hold", 5, "pose_restored"
         )
         # a ground joystick: centred sticks change nothing, a roll deflection takes over
         ground.sticks = {"roll": 1500, "pitch": 1500, "yaw": 1500, "throttle": 1400}
         time.sleep(0.3)
-        assert ground.state.get()["mode"] == "position_hold"
+        assert ground.state.get().mode == "position_hold"
         ground.sticks = {"roll": 1700, "pitch": 1500, "yaw": 1500, "throttle": 1400}
         ground.wait(lambda: fc.last_rc().roll == 1700, 5, "the pilot's roll passed through")
-        ground.wait(lambda: ground.state.get()["mode"] == "manual", 5, "manual in control/state")
+        ground.wait(lambda: ground.state.get().mode == "manual", 5, "manual in control/state")
         # One black-box row per control loop: on a busy host the loop runs slower than its
         # rate, so the rows checked below are counted in loops, not in seconds.
         ground.wait(
-            lambda: (s := ground.status.get()) and s["counters"]["loops"] > 150,
+            lambda: (s := ground.status.get()) and s.counters["loops"] > 150,
             30,
             "150 control loops",
         )
@@ -288,7 +288,7 @@ def test_lost_fc_link_is_retried_and_resumes_in_position_hold(tmp_path):
         ground.wait(lambda: (s := ground.state.get()) and fresh_pose(s), 20, "a pose")
         ground.put("control/arm", {"arm": True})
         ground.wait(lambda: fc.armed, 15, lambda: f"arming ({fc.state()})")
-        ground.wait(lambda: (s := ground.status.get()) and s["fc_armed"], 5, "fc_armed in status")
+        ground.wait(lambda: (s := ground.status.get()) and s.fc_armed, 5, "fc_armed in status")
         ground.put(
             "control/trajectory",
             {
@@ -301,26 +301,22 @@ def test_lost_fc_link_is_retried_and_resumes_in_position_hold(tmp_path):
         )
         ground.put("control/mode", {"mode": "swing_free_trajectory"})
         ground.wait(
-            lambda: (s := ground.state.get()) and s["mode"] == "swing_free_trajectory",
+            lambda: (s := ground.state.get()) and s.mode == "swing_free_trajectory",
             5,
             "trajectory",
         )
         fc.close_pty()  # the USB cable is pulled
         ground.wait(
-            lambda: (s := ground.status.get()) and s["link_state"] != "up",
+            lambda: (s := ground.status.get()) and s.link_state != "up",
             15,
             "link down in status",
         )
         ground.wait(lambda: not fc.armed, 5, "the FC's own failsafe to disarm it")
         fc.serve_pty(link)  # and plugged back in
-        ground.wait(
-            lambda: (s := ground.state.get()) and s["mode"] == "position_hold", 10, "resume"
-        )
+        ground.wait(lambda: (s := ground.state.get()) and s.mode == "position_hold", 10, "resume")
         # the FC dropped out of the sky meanwhile: loadcam follows it and will not re-arm
-        ground.wait(lambda: not ground.state.get()["armed"], 5, "loadcam to follow the disarm")
-        causes = [
-            e["cause"] for item in ground.states.drain() for e in (item.msg or {}).get("events", [])
-        ]
+        ground.wait(lambda: not ground.state.get().armed, 5, "loadcam to follow the disarm")
+        causes = [e["cause"] for item in ground.states.drain() for e in (item.msg.events or [])]
         assert "link_restored" in causes and "fc_disarmed" in causes
         time.sleep(0.5)
         assert not fc.armed and fc.last_rc().aux[0] == 1000
@@ -372,7 +368,7 @@ def test_rc_readback_of_our_own_late_frames_is_no_stick_override(tmp_path, lag):
         ground.put("control/arm", {"arm": True})
         ground.wait(lambda: fc.armed, 15, lambda: f"the simulated FC to arm ({fc.state()})")
         ground.put("control/mode", {"mode": "swing_free_loiter"})
-        ground.wait(lambda: ground.state.get()["mode"] == "swing_free_loiter", 5, "loiter")
+        ground.wait(lambda: ground.state.get().mode == "swing_free_loiter", 5, "loiter")
         steps = [
             {"pos_ned_m": [2.0, 0.0, -1.5]},
             {"pos_ned_m": [0.0, 0.0, -1.5]},
@@ -382,7 +378,8 @@ def test_rc_readback_of_our_own_late_frames_is_no_stick_override(tmp_path, lag):
         ]
 
         def loops() -> int:
-            return int(((ground.status.get() or {}).get("counters") or {}).get("loops", 0))
+            s = ground.status.get()
+            return int(s.counters.get("loops", 0)) if s is not None else 0
 
         for sp in steps:
             loops0 = loops()  # before the step
@@ -391,7 +388,7 @@ def test_rc_readback_of_our_own_late_frames_is_no_stick_override(tmp_path, lag):
             # at least 0.6 s of loops at 100 Hz, however slowly the loop runs on this host
             ground.wait(lambda n=loops0 + 60: loops() >= n, 30, "60 control loops")
             st = ground.state.get()
-            assert st["mode"] == "swing_free_loiter", (sp, st["last_event"])
+            assert st.mode == "swing_free_loiter", (sp, st.last_event)
         # the steps did move the sticks (the last one, yaw -1 rad: yaw stick left)
         rc = ground.wait(
             lambda: (r := fc.last_rc()) is not None and r.yaw < 1400 and r,
@@ -400,8 +397,8 @@ def test_rc_readback_of_our_own_late_frames_is_no_stick_override(tmp_path, lag):
         )
         # the pilot turns the override off, sticks 150 µs off what loadcam sends: manual
         fc.pilot = (rc.roll + 150, rc.pitch, 1500, rc.throttle, *rc.aux)
-        ground.wait(lambda: ground.state.get()["mode"] == "manual", 5, "manual")
-        assert ground.state.get()["last_event"].endswith("(stick_override)")
+        ground.wait(lambda: ground.state.get().mode == "manual", 5, "manual")
+        assert ground.state.get().last_event.endswith("(stick_override)")
         ground.wait(lambda: fc.last_rc().roll == rc.roll + 150, 5, "the pilot's roll sent back")
     finally:
         out = stop(proc, signal.SIGTERM)

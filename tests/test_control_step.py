@@ -10,13 +10,14 @@ from dataclasses import replace
 
 import pytest
 
-from loadcam.bus.topics import MODES
+from loadcam.bus import topics
 from loadcam.config import Config, from_dict
 from loadcam.control import inputs as inp
 from loadcam.control.laws import Sticks
 from loadcam.control.modes import MODE_TABLE, switch_band
 from loadcam.control.step import Inputs, StepConfig, controller_step, initial_state
 from loadcam.control.trajectory import TrajectorySpec
+from loadcam.schema import SELECTABLE_MODES as MODES
 from loadcam.types import Attitude
 
 HERE = (0.0, 0.0, -1.5)
@@ -90,10 +91,13 @@ def test_mode_table_is_data_and_matches_the_topics():
         "swing_free_trajectory",
     ]
     assert not MODE_TABLE["manual"].automatic and MODE_TABLE["position_hold"].automatic
-    for bad in ("failsafe", "hover", 3, None):
-        with pytest.raises(inp.InputError) as e:
-            inp.parse_mode({"mode": bad})
-        assert e.value.reason == "unknown_mode"
+    with pytest.raises(inp.InputError) as e:
+        inp.parse_mode(topics.message("control/mode", {"mode": "failsafe"}))
+    assert e.value.reason == "unknown_mode"  # a mode, but not one the ground may select
+    for bad in ("hover", 3, None):
+        with pytest.raises(topics.MessageError) as me:
+            topics.message("control/mode", {"mode": bad})
+        assert me.value.reason == "bad_type"
 
 
 def test_switch_bands():
@@ -515,37 +519,54 @@ def test_rc_out_stays_in_range_whatever_comes_in():
 # ----------------------------------------------------------------- malformed input
 
 
+_LOAD = {
+    "seq": 1,
+    "t_capture_ns": 5,
+    "pixel": None,
+    "area_px": 0,
+    "swing_rad": None,
+    "latency_ms": 1,
+}
+
+
 @pytest.mark.parametrize(
-    "parser, msg, reason",
+    "topic, msg, reason",
     [
-        (inp.parse_pose, {"pos_ned_m": [0, 0], "yaw_rad": 0}, "bad_pose"),
-        (inp.parse_pose, {"pos_ned_m": [0, float("nan"), 0], "yaw_rad": 0}, "bad_pose"),
-        (inp.parse_pose, {"pos_ned_m": [0, 0, 0], "yaw_rad": "north"}, "bad_pose"),
-        (inp.parse_pose, {"pos_ned_m": [0, 0, 1e9], "yaw_rad": 0}, "bad_pose"),
-        (inp.parse_pose, {"pos_ned_m": [0, 0, 0], "yaw_rad": 0, "vel_ned_m_s": [1]}, "bad_pose"),
+        # the schema's checks (types, shapes, required fields, NaN): counted by the bus
+        ("vehicle/pose", {"pos_ned_m": [0, 0], "yaw_rad": 0}, "bad_type"),
+        ("vehicle/pose", {"pos_ned_m": [0, float("nan"), 0], "yaw_rad": 0}, "not_finite"),
+        ("vehicle/pose", {"pos_ned_m": [0, 0, 0], "yaw_rad": "north"}, "bad_type"),
+        ("vehicle/pose", {"pos_ned_m": [0, 0, 0], "yaw_rad": 0, "vel_ned_m_s": [1]}, "bad_type"),
+        ("load", {**_LOAD, "valid": "yes", "load_ned_m": None}, "bad_type"),
+        ("load", {"seq": 1, "valid": True, "load_ned_m": None}, "missing_field"),
+        ("control/manual", {"rc_us": {"roll": 1500, "pitch": 1500, "yaw": 1500}}, "missing_field"),
+        ("control/arm", {"arm": "yes"}, "bad_type"),
+        ("control/setpoint", {"pos_ned_m": [1, 2, None]}, "bad_type"),
         (
-            inp.parse_load,
-            {"seq": 1, "t_capture_ns": 5, "valid": True, "load_ned_m": None},
-            "bad_load",
+            "control/trajectory",
+            {
+                "kind": "spiral",
+                "center_ned_m": [0, 0, -1],
+                "size_m": 1,
+                "period_s": 5,
+                "swing_free": True,
+            },
+            "bad_type",
         ),
-        (inp.parse_load, {"seq": 1, "t_capture_ns": 5, "valid": "yes"}, "bad_load"),
+        ("control/mode", {"mode": "failsafe"}, "unknown_mode"),
+        # the controller's own checks (ranges, meaning): counted by the controller
+        ("vehicle/pose", {"pos_ned_m": [0, 0, 1e9], "yaw_rad": 0}, "bad_pose"),
+        ("load", {**_LOAD, "valid": True, "load_ned_m": None}, "bad_load"),
+        ("load", {**_LOAD, "valid": True, "load_ned_m": [0, 0, -1]}, "bad_load"),
         (
-            inp.parse_load,
-            {"seq": 1, "t_capture_ns": 5, "valid": True, "load_ned_m": [0, 0, -1]},
-            "bad_load",
-        ),
-        (inp.parse_manual, {"rc_us": {"roll": 1500, "pitch": 1500, "yaw": 1500}}, "bad_manual"),
-        (
-            inp.parse_manual,
+            "control/manual",
             {"rc_us": {"roll": 3000, "pitch": 1500, "yaw": 1500, "throttle": 1000}},
             "bad_manual",
         ),
-        (inp.parse_arm, {"arm": "yes"}, "bad_arm"),
-        (inp.parse_setpoint, {"pos_ned_m": [1, 2, None]}, "bad_setpoint"),
         (
-            inp.parse_trajectory,
+            "control/trajectory",
             {
-                "kind": "spiral",
+                "kind": "hover",
                 "center_ned_m": [0, 0, -1],
                 "size_m": 1,
                 "period_s": 5,
@@ -554,7 +575,7 @@ def test_rc_out_stays_in_range_whatever_comes_in():
             "bad_trajectory",
         ),
         (
-            inp.parse_trajectory,
+            "control/trajectory",
             {
                 "kind": "circle",
                 "center_ned_m": [0, 0, -1],
@@ -566,11 +587,15 @@ def test_rc_out_stays_in_range_whatever_comes_in():
         ),
     ],
 )
-def test_malformed_messages_are_rejected_with_a_reason(parser, msg, reason):
-    with pytest.raises(inp.InputError) as e:
-        parser(msg, 0) if parser in (inp.parse_pose, inp.parse_load, inp.parse_manual) else parser(
-            msg
-        )
+def test_malformed_messages_are_rejected_with_a_reason(topic, msg, reason):
+    parsers = {
+        **inp.COMMAND_PARSERS,
+        "vehicle/pose": lambda m: inp.parse_pose(m, 0),
+        "load": lambda m: inp.parse_load(m, 0),
+        "control/manual": lambda m: inp.parse_manual(m, 0),
+    }
+    with pytest.raises((inp.InputError, topics.MessageError)) as e:
+        parsers[topic](topics.message(topic, msg))
     assert e.value.reason == reason
 
 

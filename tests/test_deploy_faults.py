@@ -39,6 +39,7 @@ from conftest import free_port
 from loadcam.bus.session import Bus, open_session
 from loadcam.config import BusConfig, ControlConfig
 from loadcam.msp import SimFlightController
+from loadcam.schema import to_dict
 
 VID = "faults"
 HERE = [0.0, 0.0, -1.5]
@@ -91,7 +92,8 @@ class Flight:
     state_slot: Any
 
     def state(self) -> dict[str, Any]:
-        return self.state_slot.get() or {}
+        m = self.state_slot.get()
+        return {} if m is None else to_dict(m)
 
     def status_of(self, process: str) -> dict[str, Any]:
         return self.statuses.get(process) or {}
@@ -138,7 +140,7 @@ def flight(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Flight]:
         while not stop.is_set():
             for item in status_q.drain():
                 if item.msg is not None:
-                    statuses[str(item.msg.get("process"))] = item.msg
+                    statuses[item.msg.process] = to_dict(item.msg)
             if time.monotonic() >= next_pose:
                 bus.publish(
                     "vehicle/pose", {"pos_ned_m": HERE, "vel_ned_m_s": [0, 0, 0], "yaw_rad": 0.0}
@@ -303,7 +305,7 @@ def test_tracker_killed_drops_swing_term_and_holds_position(flight: Flight) -> N
         except AssertionError as exc:
             raise AssertionError(
                 f"{exc}; controller flags {flight.state().get('flags')}, last load "
-                f"{json.dumps(loads.get())[:300]}, track log: {flight.log('track')[-400:]}"
+                f"{loads.get()!r:.300}, track log: {flight.log('track')[-400:]}"
             ) from None
         held = _held_point(before)
         assert before["swing"] is not None
@@ -331,7 +333,7 @@ def test_tracker_killed_drops_swing_term_and_holds_position(flight: Flight) -> N
         assert "load_stream_stale" in after["flags"]  # its own reason: the tracker is gone
         assert flight.fc.armed and not flight.fc.failsafe
         last_sent = max(
-            (int(m["t_ns"]) for m in (i.msg for i in load_q.drain()) if m is not None),
+            (int(m.t_ns) for m in (i.msg for i in load_q.drain()) if m is not None),
             default=0,
         )
         # From the black box (one row per control loop): the last row with a new load.
@@ -404,7 +406,7 @@ def test_fc_link_lost_is_reported_and_resumes_in_position_hold(flight: Flight) -
     statuses: list[dict[str, Any]] = []
 
     def down_status() -> dict[str, Any] | None:
-        statuses.extend(i.msg for i in status_q.drain() if i.msg is not None)
+        statuses.extend(to_dict(i.msg) for i in status_q.drain() if i.msg is not None)
         return next(
             (
                 m
@@ -430,7 +432,7 @@ def test_fc_link_lost_is_reported_and_resumes_in_position_hold(flight: Flight) -
         "the link restored",
     )
     assert restored["mode"] == "position_hold"  # not straight back into swing_free_loiter
-    seen = [item.msg for item in states.drain() if item.msg is not None]
+    seen = [to_dict(item.msg) for item in states.drain() if item.msg is not None]
     assert any("link_down" in m["flags"] for m in seen)
     _wait(lambda: flight.status_of("control").get("state") == "running", 5, "status running again")
     assert flight.control.poll() is None

@@ -89,15 +89,15 @@ def test_rendered_cases(
 ) -> None:
     image, truth = render(sc, cfg)
     msg = Tracker(cfg).process(Frame(image, 0, 0, attitude=sc.attitude))
-    assert msg["valid"] is valid, (msg["reason"], truth)
+    assert msg.valid is valid, (msg.reason, truth)
     if reason is not None:
-        assert msg["reason"] == reason
+        assert msg.reason == reason
     if valid:
-        assert math.dist(msg["pixel"], truth["pixel"]) <= tol
-        err = math.degrees(max(abs(a - b) for a, b in zip(msg["swing_rad"], truth["swing_rad"])))
+        assert math.dist(msg.pixel, truth["pixel"]) <= tol
+        err = math.degrees(max(abs(a - b) for a, b in zip(msg.swing_rad, truth["swing_rad"])))
         assert err < 0.1
     else:
-        assert msg["pixel"] is None and msg["load_ned_m"] is None
+        assert msg.pixel is None and msg.load_ned_m is None
 
 
 def test_the_red_load_is_not_seen_by_the_black_thresholds() -> None:
@@ -113,13 +113,13 @@ def test_a_rendered_patch_alone_is_rejected() -> None:
         assert not truth["visible"]
         assert (image.max(axis=2) <= 60).sum() > 1000  # the patch is there and dark
         msg = Tracker(CFG).process(Frame(image, 0, 0))
-        assert not msg["valid"] and msg["reason"] in ("bad_shape", "wrong_size")
+        assert not msg.valid and msg.reason in ("bad_shape", "wrong_size")
 
 
 def test_black_and_malformed_frames_are_misses_with_reasons() -> None:
     tracker = Tracker(CFG)
     black = tracker.process(Frame(np.zeros((480, 640, 3), np.uint8), 0, 0))
-    assert not black["valid"] and black["reason"] == "too_big"
+    assert not black.valid and black.reason == "too_big"
     assert detect(np.zeros((0, 0, 3), np.uint8), CFG.detect, None).reason == "bad_image"
     assert tracker.counters["misses"] == {"too_big": 1}
 

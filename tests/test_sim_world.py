@@ -86,17 +86,17 @@ def test_armed_over_msp_hover_holds_and_pitch_forward_flies_north(rig: Rig) -> N
     # what the FC reports over MSP is the simulated vehicle
     assert rig.pilot.altitude().altitude_cm == pytest.approx(180, abs=2)
     pose = rig.pose.get()
-    assert pose is not None and pose["pos_ned_m"][2] == pytest.approx(-1.8, abs=0.02)
+    assert pose is not None and pose.pos_ned_m[2] == pytest.approx(-1.8, abs=0.02)
     rig.fly(RcCommand(1500, 1600, 1500, 1380, (ARM,)), 1.0)  # pitch stick high: forward
     s, _ = rig.world.snapshot()
     assert s.vehicle_vel[0] > 0.3
     att = rig.pilot.attitude_loadcam()
     assert att.pitch < -0.05  # nose down, in loadcam's convention, through the MSP edge
     truth = rig.truth.get()
-    assert truth is not None and truth["vehicle_vel_ned_m_s"][0] > 0.3
-    assert truth["armed"] is True and truth["held"] is False
+    assert truth is not None and truth.vehicle_vel_ned_m_s[0] > 0.3
+    assert truth.armed is True and truth.held is False
     # the load lags behind: it hangs south of the attachment point (negative about-east)
-    assert truth["swing_rad"][1] < 0
+    assert truth.swing_rad[1] < 0
 
 
 def test_camera_frames_are_rendered_jpegs_published_after_the_latency(rig: Rig) -> None:

@@ -89,11 +89,11 @@ def test_recording_to_a_subscriber_in_another_process(tmp_path):
         )  # fmt: skip
         rc, _, err = finish(proc)
         assert rc == 0, err
-        final = wait_for(status, lambda it: it.msg["state"] == "ended")
+        final = wait_for(status, lambda it: it.msg.state == "ended")
         assert final is not None, err
         time.sleep(0.3)  # the last status may overtake the last loads (other key)
         got = [it.msg for it in loads.drain() if it.msg is not None]
-        seqs = [m["seq"] for m in got]
+        seqs = [m.seq for m in got]
         # An unpaced recording is a burst (~300 frames/s); streams drop under congestion
         # rather than stall the tracker, so on a loaded machine a few may be missing, but
         # never reordered or duplicated. (bench bus checks 200 frames/s with none lost.)
@@ -101,15 +101,14 @@ def test_recording_to_a_subscriber_in_another_process(tmp_path):
         assert len(seqs) >= 110, f"{120 - len(seqs)} of 120 load messages lost"
         offline = [json.loads(line) for line in jsonl.read_text().splitlines()]
         assert [m["seq"] for m in offline] == list(range(120))
-        for bus_msg in got:
-            assert {**bus_msg, "t_ns": 0} == {**offline[bus_msg["seq"]], "t_ns": 0}
+        for bus_msg in got:  # the bus carries what --jsonl wrote, field for field
+            wire = topics.wire_dict("load", bus_msg)
+            assert {**wire, "t_ns": 0} == {**offline[bus_msg.seq], "t_ns": 0}
         assert sum(m["valid"] for m in offline) > 100  # the recording is mostly detectable
         s = final.msg
-        assert s["process"] == "track" and s["counters"]["frames"] == 120
-        assert 0.8 < s["detection_rate"] <= 1.0
-        assert (
-            s["latency_ms"]["p50"] is not None and s["latency_ms"]["p99"] >= s["latency_ms"]["p50"]
-        )
+        assert s.process == "track" and s.counters["frames"] == 120
+        assert 0.8 < s.detection_rate <= 1.0
+        assert s.latency_ms["p50"] is not None and s.latency_ms["p99"] >= s.latency_ms["p50"]
     finally:
         ground.close()
 
@@ -151,8 +150,8 @@ def test_frames_over_zenoh_in_load_out(tmp_path):
             att = {k: meta[k] for k in ("seq", "t_capture_ns", "attitude_rad", "gimbal_rad")}
             ground.put_raw("camera/frame", data, json.dumps(att).encode())
             got = loads.get(5.0)
-            assert got is not None and got.msg["seq"] == meta["seq"]  # type: ignore[index]
-            assert got.msg["attitude_stale"] is False  # type: ignore[index]
+            assert got is not None and got.msg.seq == meta["seq"]
+            assert got.msg.attitude_stale is False
         bad = [
             (b"not an image", b'{"seq": 99, "t_capture_ns": 5}'),
             (frames[0][1], b"not json"),
@@ -165,8 +164,8 @@ def test_frames_over_zenoh_in_load_out(tmp_path):
             # A good frame after each bad one: the tracker goes on.
             ok_meta = json.dumps({"seq": 100 + i, "t_capture_ns": 1_000 + i}).encode()
             ground.put_raw("camera/frame", frames[0][1], ok_meta)
-            got = wait_for(loads, lambda it, i=i: it.msg["seq"] == 100 + i)
-            assert got is not None and got.msg["attitude_stale"] is True  # no attitude at all
+            got = wait_for(loads, lambda it, i=i: it.msg.seq == 100 + i)
+            assert got is not None and got.msg.attitude_stale is True  # no attitude at all
         deadline = time.monotonic() + 5
         drops: dict = {}
 
@@ -177,7 +176,7 @@ def test_frames_over_zenoh_in_load_out(tmp_path):
 
         while time.monotonic() < deadline:
             s = status.get()
-            drops = s["drops"] if s else {}
+            drops = s.drops if s else {}
             if counted(drops) == len(bad):
                 break
             time.sleep(0.1)
@@ -205,7 +204,7 @@ def test_signal_stops_cleanly(sig):
         proc.send_signal(sig)
         rc, _, err = finish(proc, 10)
         assert rc == 0, err
-        last = wait_for(q, lambda it: it.msg["state"] == "stopped", timeout_s=5)
+        last = wait_for(q, lambda it: it.msg.state == "stopped", timeout_s=5)
         assert last is not None, err
         assert status.get() is not None
         assert "stopping" in err
@@ -266,10 +265,10 @@ def test_online_detect_config_and_a_garbage_flood():
         assert {**after, "t_ns": 0} == {**now, "t_ns": 0}
 
         def tally(s: dict) -> tuple[int, int, int]:
-            bus_drops = s["counters"]["bus"]["dropped"]
+            bus_drops = s.counters["bus"]["dropped"]
             queue_full = bus_drops.get("queue_full", 0)
             codec = sum(bus_drops.values()) - queue_full - bus_drops.get("rejected", 0)
-            return s["counters"]["config_rejected"], queue_full, codec
+            return s.counters["config_rejected"], queue_full, codec
 
         # Every one is counted: by the codec, by the config check, or as a queue overflow
         # (+1 rejected: the query with a bad payload).
@@ -289,8 +288,8 @@ def test_online_detect_config_and_a_garbage_flood():
         assert proc.poll() is None
         assert codec == 10 * (schema_bad + len(garbage))
         assert rejected + queue_full == expected_checked
-        assert s["counters"]["bus"]["dropped"].get("rejected") == 1
-        assert "config/detect rejected" in s["last_error"]
+        assert s.counters["bus"]["dropped"].get("rejected") == 1
+        assert "config/detect rejected" in s.last_error
     finally:
         proc.send_signal(signal.SIGTERM)
         rc, _, err = finish(proc, 15)
@@ -325,7 +324,7 @@ def test_sigterm_while_the_camera_is_reconnecting():
     try:
         status = ground.latest("status")
         got = status.wait(15.0)
-        assert got is not None and got.msg["state"] in ("reconnecting", "starting", "no_frames")
+        assert got is not None and got.msg.state in ("reconnecting", "starting", "no_frames")
         proc.send_signal(signal.SIGTERM)
         rc, _, err = finish(proc, 10)
         assert rc == 0, err

@@ -116,8 +116,8 @@ def test_preview_is_a_small_jpeg_with_the_detection():
     img = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
     assert img.shape == (240, 320, 3)
     assert len(jpeg) < 40_000
-    if msg["valid"]:
-        u, v = (round(c / 2) for c in msg["pixel"])
+    if msg.valid:
+        u, v = (round(c / 2) for c in msg.pixel)
         patch = img[max(v - 12, 0) : v + 12, max(u - 12, 0) : u + 12]
         green = (patch[..., 1] > 180) & (patch[..., 0] < 110) & (patch[..., 2] < 110)
         assert green.any()  # the marker is drawn where the load is
@@ -291,11 +291,11 @@ def test_attitude_from_the_bus_is_interpolated_to_capture_time(service_pair):
     att, stale = svc.attitude_for(frame)
     assert not stale and att is not None and att.roll == pytest.approx(0.01 * (k0 + 1.5))
     msg = svc.handle(frame)
-    assert msg["attitude_stale"] is False
+    assert msg.attitude_stale is False
     # Captured long after the newest sample: level and stale.
     late = Frame(rec.image, 2, base + k * 10 * MS + 200 * MS)
     assert svc.attitude_for(late) == (None, True)
-    assert svc.handle(late)["attitude_stale"] is True
+    assert svc.handle(late).attitude_stale is True
     # A frame with its own attitude keeps it.
     assert svc.attitude_for(rec) == (None, False)
 
@@ -317,11 +317,11 @@ def test_preview_only_while_subscribed_and_status(service_pair):
     assert img.shape[1] == 320
     assert svc.counters["previews"] >= 2
     st_fields = svc.status_fields()
-    assert st_fields["process"] == "track" and st_fields["state"] == "running"
-    assert st_fields["counters"]["frames"] == 40 and st_fields["counters"]["previews"] >= 2
-    assert st_fields["fps"] > 0 and 0.0 <= st_fields["detection_rate"] <= 1.0
+    assert st_fields.process == "track" and st_fields.state == "running"
+    assert st_fields.counters["frames"] == 40 and st_fields.counters["previews"] >= 2
+    assert st_fields.fps > 0 and 0.0 <= st_fields.detection_rate <= 1.0
     svc.stats.last_frame_ns = time.monotonic_ns() - 2_000_000_000
-    assert svc.status_fields()["state"] == "no_frames"
+    assert svc.status_fields().state == "no_frames"
 
 
 def test_status_keeps_coming_without_frames(service_pair):
@@ -330,4 +330,4 @@ def test_status_keeps_coming_without_frames(service_pair):
     svc.start()
     got = [status.get(3.0) for _ in range(2)]
     assert all(g is not None for g in got)
-    assert got[-1].msg["state"] == "starting"  # type: ignore[union-attr]
+    assert got[-1].msg.state == "starting"

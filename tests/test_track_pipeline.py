@@ -21,6 +21,7 @@ from loadcam.geometry import (
     pixel_from_load,
     silhouette_rays,
 )
+from loadcam.schema import to_dict
 from loadcam.track.pipeline import Tracker
 from loadcam.types import Attitude, Frame
 
@@ -77,11 +78,11 @@ def swing_errors_deg(cfg: Config, cases) -> tuple[list[float], list[float]]:
         msg = tracker.process(
             Frame(draw(cfg, load, att), i, i * FPS_NS, attitude=att, gimbal_rad=(0.0, 0.0))
         )
-        assert msg["valid"], msg["reason"]
+        assert msg.valid, msg.reason
         truth = pixel_from_load(load, cam, cfg, att, (0.0, 0.0))
         assert truth is not None
-        px_err.append(math.hypot(msg["pixel"][0] - truth[0], msg["pixel"][1] - truth[1]))
-        sw_err.append(math.degrees(max(abs(a - b) for a, b in zip(msg["swing_rad"], sw))))
+        px_err.append(math.hypot(msg.pixel[0] - truth[0], msg.pixel[1] - truth[1]))
+        sw_err.append(math.degrees(max(abs(a - b) for a, b in zip(msg.swing_rad, sw))))
     return px_err, sw_err
 
 
@@ -116,8 +117,8 @@ def test_tracking_uses_the_roi_after_the_first_frame() -> None:
     cfg = config()
     tracker = Tracker(cfg)
     msgs = [tracker.process(f) for f in _swinging(cfg, 8, Attitude(0.05, -0.03, 0.2))]
-    assert all(m["valid"] for m in msgs)
-    assert [m["roi"] for m in msgs] == [False] + [True] * 7
+    assert all(m.valid for m in msgs)
+    assert [m.roi for m in msgs] == [False] + [True] * 7
     assert tracker.counters["roi_frames"] == 7 and tracker.counters["roi_fallbacks"] == 0
 
 
@@ -129,9 +130,9 @@ def test_a_jump_out_of_the_window_falls_back_to_the_full_frame() -> None:
         msg = tracker.process(
             Frame(draw(cfg, load_from_swing(sw, 1.0), att), i, i * FPS_NS, attitude=att)
         )
-        assert msg["valid"]
-        assert msg["swing_rad"] == pytest.approx(list(sw), abs=1e-3)
-    assert not msg["roi"]
+        assert msg.valid
+        assert msg.swing_rad == pytest.approx(list(sw), abs=1e-3)
+    assert not msg.roi
     assert tracker.counters["roi_fallbacks"] == 1
 
 
@@ -143,8 +144,8 @@ def test_the_track_is_dropped_after_lost_after_frames_misses() -> None:
     assert tracker.tracking
     for i in range(1, 4):
         msg = tracker.process(Frame(draw(cfg, None, att), i, i * FPS_NS, attitude=att))
-        assert not msg["valid"] and msg["reason"] == "nothing" and msg["pixel"] is None
-        assert msg["load_ned_m"] is None and msg["swing_rad"] is None
+        assert not msg.valid and msg.reason == "nothing" and msg.pixel is None
+        assert msg.load_ned_m is None and msg.swing_rad is None
         assert tracker.tracking == (i < 3)
     assert tracker.counters["misses"] == {"nothing": 3}
 
@@ -159,13 +160,13 @@ def test_attitude_argument_frame_or_level() -> None:
     stale_arg = Tracker(cfg).process(
         Frame(img, 0, 0, attitude=Attitude()), att, attitude_stale=True
     )
-    assert not with_frame["attitude_stale"] and not with_arg["attitude_stale"]
-    assert level["attitude_stale"] and stale_arg["attitude_stale"]
-    assert with_frame["swing_rad"] == pytest.approx([0.1, 0.2], abs=1e-3)
-    assert with_arg["swing_rad"] == pytest.approx(with_frame["swing_rad"], abs=1e-12)
-    assert stale_arg["swing_rad"] == pytest.approx(with_frame["swing_rad"], abs=1e-12)
+    assert not with_frame.attitude_stale and not with_arg.attitude_stale
+    assert level.attitude_stale and stale_arg.attitude_stale
+    assert with_frame.swing_rad == pytest.approx([0.1, 0.2], abs=1e-3)
+    assert with_arg.swing_rad == pytest.approx(with_frame.swing_rad, abs=1e-12)
+    assert stale_arg.swing_rad == pytest.approx(with_frame.swing_rad, abs=1e-12)
     # A fixed camera on a tilted vehicle read as level: wrong by about the tilt.
-    assert abs(level["swing_rad"][1] - 0.2) > 0.05
+    assert abs(level.swing_rad[1] - 0.2) > 0.05
 
 
 def test_gimbal_angles_come_from_the_mount_mode_when_the_frame_has_none() -> None:
@@ -174,8 +175,8 @@ def test_gimbal_angles_come_from_the_mount_mode_when_the_frame_has_none() -> Non
         cfg = config(gimbal=mode)
         img = draw(cfg, load_from_swing((0.05, -0.1), 1.0), att, tuple(expected))
         msg = Tracker(cfg).process(Frame(img, 0, 0, attitude=att))
-        assert msg["gimbal_rad"] == pytest.approx(expected)
-        assert msg["swing_rad"] == pytest.approx([0.05, -0.1], abs=1e-3)
+        assert msg.gimbal_rad == pytest.approx(expected)
+        assert msg.swing_rad == pytest.approx([0.05, -0.1], abs=1e-3)
 
 
 def test_servo_gimbal_is_stepped_between_frames() -> None:
@@ -186,16 +187,16 @@ def test_servo_gimbal_is_stepped_between_frames() -> None:
     tracker.process(Frame(blank, 0, 0, attitude=level))
     msg = tracker.process(Frame(blank, 1, 20_000_000, attitude=tilted))  # 20 ms, tau 60 ms
     lag = 1 - math.exp(-0.02 / cfg.mount.servo.time_constant_s)
-    assert msg["gimbal_rad"][0] == pytest.approx(-0.3 * lag, rel=1e-6)
+    assert msg.gimbal_rad[0] == pytest.approx(-0.3 * lag, rel=1e-6)
 
 
 def test_update_detect_takes_effect_on_the_next_frame() -> None:
     cfg = config()
     tracker = Tracker(cfg)
     img = draw(cfg, load_from_swing((0.0, 0.0), 1.0), Attitude())
-    assert tracker.process(Frame(img, 0, 0))["valid"]
+    assert tracker.process(Frame(img, 0, 0)).valid
     tracker.update_detect(dataclasses.replace(cfg.detect, hsv_hi=[179, 255, 5]))
-    assert tracker.process(Frame(img, 1, FPS_NS))["reason"] == "nothing"
+    assert tracker.process(Frame(img, 1, FPS_NS)).reason == "nothing"
     with pytest.raises(TypeError):
         tracker.update_detect({"hsv_hi": [179, 255, 60]})  # type: ignore[arg-type]
 
@@ -204,28 +205,29 @@ def test_message_is_a_valid_load_message() -> None:
     cfg = config()
     img = draw(cfg, load_from_swing((0.1, -0.1), 1.0), Attitude())
     msg = Tracker(cfg).process(Frame(img, 7, 123_000_000), now_ns=128_000_000)
-    assert set(TOPICS["load"].required) <= set(msg)
-    assert set(msg) - set(TOPICS["load"].required) == {
+    fields = to_dict(msg)
+    assert set(TOPICS["load"].required) <= set(fields)
+    assert set(fields) - set(TOPICS["load"].required) == {
         "reason",
         "attitude_stale",
         "roi",
         "gimbal_rad",
     }
-    assert msg["latency_ms"] == pytest.approx(5.0)
+    assert msg.latency_ms == pytest.approx(5.0)
     back = decode("load", encode("load", msg))
-    assert back["seq"] == 7 and back["valid"] is True and len(back["pixel"]) == 2
-    assert back["load_ned_m"] == pytest.approx(msg["load_ned_m"])
+    assert back.seq == 7 and back.valid is True and len(back.pixel) == 2
+    assert back.load_ned_m == pytest.approx(msg.load_ned_m)
 
 
 def test_recording_latency_is_the_processing_time() -> None:
     cfg = config()
     img = draw(cfg, None, Attitude())
     msg = Tracker(cfg).process(Frame(img, 0, 10**18))  # a clock that is not ours
-    assert 0.0 < msg["latency_ms"] < 10_000.0
+    assert 0.0 < msg.latency_ms < 10_000.0
 
 
 def test_a_frame_of_another_size_than_the_camera_model_is_refused() -> None:
     tracker = Tracker(config())
     msg = tracker.process(Frame(np.full((240, 320, 3), 200, np.uint8), 0, 0))
-    assert not msg["valid"] and msg["reason"] == "image_size"
+    assert not msg.valid and msg.reason == "image_size"
     assert tracker.counters["misses"] == {"image_size": 1}

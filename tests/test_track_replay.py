@@ -123,9 +123,13 @@ def test_loadcam_track_end_to_end() -> None:
     lines = proc.stdout.decode().splitlines()
     golden = read_golden(golden_path(folder))
     assert len(lines) == len(golden)
-    msgs = [decode("load", line) for line in lines]  # each line is a valid bus message
+    for line in lines:
+        decode("load", line)  # each line is a valid bus message
+    # and its JSON, field for field, is the golden's (the wire format is unchanged)
+    raw = [json.loads(line) for line in lines]
+    assert all(list(m)[:2] == ["schema", "t_ns"] and m["schema"] == 1 for m in raw)
     got = [
-        normalise({k: v for k, v in m.items() if k not in (*CLOCK_FIELDS, "schema")}) for m in msgs
+        normalise({k: v for k, v in m.items() if k not in (*CLOCK_FIELDS, "schema")}) for m in raw
     ]
     assert differences(got, golden) == []
     err = proc.stderr.decode()

@@ -27,6 +27,7 @@ from loadcam.capture.files import FolderSource
 from loadcam.config import Config, load_config
 from loadcam.geometry import load_from_swing
 from loadcam.render import Scene, random_patches, random_scene, render
+from loadcam.schema import Load
 from loadcam.timing import now_ns
 from loadcam.track.pipeline import Tracker
 from loadcam.types import Frame
@@ -84,23 +85,22 @@ class Tally:
         }
 
 
-def _score(
-    tally: Tally, msg: dict[str, Any], truth: dict[str, Any], load_true: Any, model: str
-) -> None:
+def _score(tally: Tally, msg: Load, truth: dict[str, Any], load_true: Any, model: str) -> None:
     frac = float(truth.get("visible_fraction", 1.0 if truth.get("visible") else 0.0))
     if model == "pinhole":
         if frac >= 0.7:
             tally.in_view += 1
-            tally.recalled += bool(msg["valid"])
-            if not msg["valid"]:
-                tally.misses[msg["reason"]] = tally.misses.get(msg["reason"], 0) + 1
+            tally.recalled += bool(msg.valid)
+            if not msg.valid:
+                reason = msg.reason or "?"
+                tally.misses[reason] = tally.misses.get(reason, 0) + 1
         elif frac == 0.0:
             tally.empty += 1
-            tally.false += bool(msg["valid"])
-    if frac >= 0.999 and msg["valid"]:
-        tally.err[model].append(cable_angle_deg(msg["load_ned_m"], load_true))
-    elif frac >= 0.7 and msg["valid"] and model == "pinhole":
-        tally.partial.append(cable_angle_deg(msg["load_ned_m"], load_true))
+            tally.false += bool(msg.valid)
+    if frac >= 0.999 and msg.valid:
+        tally.err[model].append(cable_angle_deg(msg.load_ned_m, load_true))
+    elif frac >= 0.7 and msg.valid and model == "pinhole":
+        tally.partial.append(cable_angle_deg(msg.load_ned_m, load_true))
 
 
 def load_equivalent_disc_m(cfg: Config, height_m: float) -> float:

@@ -33,11 +33,26 @@ import threading
 from pathlib import Path
 from typing import Any
 
+import msgspec
+
+from loadcam.bus import topics
+from loadcam.schema import Load
+
 RATE_HZ = 200.0
 WARMUP = 20  # first messages of each kind, not measured
 RAW_KEY = "loadcam_bench/raw"
 END_KEY = "loadcam_bench/end"
 ROOT = Path(__file__).resolve().parents[2]
+
+
+class StampedLoad(Load, frozen=True, kw_only=True, omit_defaults=True):
+    """A ``load`` message that also carries when the frame came in and how long detection
+    took (extra fields: other readers ignore them)."""
+
+    bench_t_in_ns: int
+    bench_detect_ns: int
+
+
 SWING = ROOT / "recorded_frames" / "swing"
 
 
@@ -60,7 +75,7 @@ def _subscriber(connect: str, vehicle: str, raw_n: int, load_n: int, timeout_s: 
     """Receive ``raw_n`` raw samples and ``load_n`` load messages; print what arrived."""
     import zenoh
 
-    from loadcam.bus.session import Bus, Received, open_session
+    from loadcam.bus.session import Bus, open_session
     from loadcam.config import BusConfig
     from loadcam.timing import now_ns
 
@@ -75,18 +90,18 @@ def _subscriber(connect: str, vehicle: str, raw_n: int, load_n: int, timeout_s: 
         if det >= 0:  # not a warm-up put
             raw.append((t_in, det, t_rx))
 
-    def on_load(item: Received) -> None:
+    def on_load(sample: zenoh.Sample) -> None:
+        m = topics.decode("load", sample.payload.to_bytes(), StampedLoad)
         t_rx = now_ns()  # after decode and validation: the message as a consumer gets it
-        m = item.msg or {}
-        seq = int(m["seq"]) - WARMUP
+        seq = m.seq - WARMUP
         if seq >= 0:  # not a warm-up frame
-            load.append((seq, int(m["bench_t_in_ns"]), int(m["bench_detect_ns"]), t_rx))
+            load.append((seq, m.bench_t_in_ns, m.bench_detect_ns, t_rx))
         if len(load) >= load_n:
             done.set()
 
     bus.subscribe_raw(RAW_KEY, on_raw)
     bus.subscribe_raw(END_KEY, lambda _s: done.set())
-    bus.on("load", on_load)
+    bus.subscribe_raw(bus.key("load"), on_load)
     print("ready", flush=True)
     done.wait(timeout_s)
     bus.close()
@@ -114,7 +129,6 @@ def _frames(n_distinct: int) -> list[Any]:
 
 
 def run(quick: bool = False) -> dict[str, Any]:
-    from loadcam.bus import topics
     from loadcam.bus.session import Bus, open_session
     from loadcam.config import BusConfig, load_config
     from loadcam.timing import RateKeeper, now_ns
@@ -136,12 +150,12 @@ def run(quick: bool = False) -> dict[str, Any]:
 
         t_in_ns = 0
 
-        def process(self, frame: Frame, *args: Any, **kwargs: Any) -> dict[str, Any]:
+        def process(self, frame: Frame, *args: Any, **kwargs: Any) -> Load:
             t0 = now_ns()
             msg = super().process(frame, *args, **kwargs)
-            msg["bench_t_in_ns"] = self.t_in_ns
-            msg["bench_detect_ns"] = now_ns() - t0
-            return msg
+            fields = msgspec.structs.asdict(msg)
+            fields.update(bench_t_in_ns=self.t_in_ns, bench_detect_ns=now_ns() - t0)
+            return StampedLoad(**fields)
 
     tracker = StampedTracker(cfg, live=True)
     service = TrackService(cfg, bus, tracker, preview_hz=0.0)
@@ -162,7 +176,7 @@ def run(quick: bool = False) -> dict[str, Any]:
         if not load_flag:
             raise RuntimeError("bench bus: the subscriber never matched")
         frames = _frames(60)
-        size = len(topics.encode("load", {**tracker.process(frames[0]), "bench_t_in_ns": 0}))
+        size = len(topics.encode("load", tracker.process(frames[0])))
         tracker.reset()
 
         # Baseline: the same frames through the bare tracker, then a raw Zenoh put of the

@@ -32,6 +32,7 @@ from typing import IO, Any
 
 from loadcam.bus import topics
 from loadcam.bus.session import Received
+from loadcam.errors import CliError
 
 STALE_AFTER_S = topics.TOPICS["status"].stale_after_s()  # 3 status periods
 CLEAR = "\x1b[H\x1b[2J"
@@ -55,9 +56,10 @@ class VehicleView:
         self.last_rx_ns = max(self.last_rx_ns, item.t_rx_ns)
         if item.msg is None:
             return
-        self.latest[item.topic] = item.msg
+        msg = topics.wire_dict(item.topic, item.msg)  # the table reads plain JSON values
+        self.latest[item.topic] = msg
         if item.topic == "status":
-            self.status[str(item.msg.get("process", "?"))] = item.msg
+            self.status[str(msg.get("process", "?"))] = msg
 
 
 class Fleet:
@@ -170,7 +172,8 @@ def render_table(fleet: Fleet, now_ns: int, *, footer: str = "") -> str:
 
 def record_line(item: Received) -> dict[str, Any]:
     """One received message in the recording format."""
-    line: dict[str, Any] = {"key": item.key, "t_rx_ns": item.t_rx_ns, "msg": item.msg}
+    msg = None if item.msg is None else topics.wire_dict(item.topic, item.msg)
+    line: dict[str, Any] = {"key": item.key, "t_rx_ns": item.t_rx_ns, "msg": msg}
     if item.msg is None:
         line["bytes"] = len(item.payload or b"")
     return line
@@ -189,8 +192,8 @@ def read_record(path: Path) -> Iterator[Received | str]:
                 if not isinstance(t_rx, int):
                     raise ValueError("t_rx_ns must be an integer")
                 msg = line.get("msg")
-                if msg is not None and not isinstance(msg, dict):
-                    raise ValueError("msg must be an object or null")
+                if msg is not None:
+                    msg = topics.from_json(topic, msg)
             except (ValueError, KeyError, TypeError, topics.MessageError) as exc:
                 yield f"{path}:{n}: {exc}"
                 continue
@@ -242,7 +245,6 @@ def _iter_live(q: Any, end_ns: int | None) -> Iterable[Received | None]:
 
 def run(args: argparse.Namespace) -> int:
     from loadcam.bus.session import config_from_args, open_bus
-    from loadcam.cli import CliError
     from loadcam.config import load_config
     from loadcam.timing import now_ns
 
@@ -310,7 +312,6 @@ def _draw(fleet: Fleet, now: int, counters: dict[str, Any], tty: bool) -> None:
 
 
 def _out_dir(value: str | None, flag: str) -> Path | None:
-    from loadcam.cli import CliError
 
     if not value:
         return None

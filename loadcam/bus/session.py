@@ -48,6 +48,7 @@ import zenoh
 
 from loadcam.bus import topics
 from loadcam.config import BusConfig, Config, ConfigError, replace_section
+from loadcam.schema import Message
 from loadcam.timing import now_ns
 
 _log = logging.getLogger("loadcam.bus")
@@ -292,13 +293,14 @@ class Counters:
 @dataclass(frozen=True)
 class Received:
     """One message as it arrived: its key, vehicle id, topic and receive time
-    (CLOCK_MONOTONIC ns); ``msg`` for JSON topics, ``payload``/``attachment`` for binary."""
+    (CLOCK_MONOTONIC ns); ``msg`` (the topic's :mod:`loadcam.schema` type) for JSON topics,
+    ``payload``/``attachment`` for binary."""
 
     key: str
     vehicle_id: str
     topic: str
     t_rx_ns: int
-    msg: dict[str, Any] | None = None
+    msg: Any = None
     payload: bytes | None = None
     attachment: bytes | None = None
 
@@ -322,7 +324,7 @@ class LatestSlot:
             self.count += 1
             self._cond.notify_all()
 
-    def get(self) -> dict[str, Any] | None:
+    def get(self) -> Any:
         """The newest decoded message, or None when nothing arrived yet."""
         with self._cond:
             return None if self._item is None else self._item.msg
@@ -517,13 +519,13 @@ class Bus:
     def publish(
         self,
         topic: str,
-        fields: dict[str, Any],
+        fields: Message | dict[str, Any],
         *,
         vehicle_id: str | None = None,
         t_ns: int | None = None,
     ) -> bytes:
-        """Encode (``topics.encode``: refuses missing fields and NaN) and publish; returns
-        the payload sent, byte for byte."""
+        """Encode (``topics.encode``: a typed message, or fields checked into one; refuses
+        NaN) and publish; returns the payload sent, byte for byte."""
         payload = topics.encode(topic, fields, t_ns=t_ns)
         self.publisher(topic, vehicle_id).put(payload)
         self.counters.sent()
@@ -659,12 +661,12 @@ class Bus:
         *,
         vehicle_id: str | None = None,
         timeout_s: float = 1.0,
-    ) -> list[dict[str, Any]]:
+    ) -> list[Any]:
         """Query ``topic`` and return every valid JSON reply (bad replies are counted)."""
         key = self.key(topic, vehicle_id)
         self._check_open()
         replies = self.session.get(key, payload=payload, timeout=timeout_s)
-        out: list[dict[str, Any]] = []
+        out: list[Any] = []
         for reply in replies:
             sample = reply.ok
             if sample is None:

@@ -1,9 +1,8 @@
-"""The one table of Zenoh topics (DESIGN.md §3), after openpilot's ``cereal/services.py``.
+"""The one table of Zenoh topics (docs/design.md), after openpilot's ``cereal/services.py``.
 
-Every key is ``loadcam/<vehicle_id>/<topic>``. Payloads are one UTF-8 JSON object with
-``schema`` and ``t_ns`` (CLOCK_MONOTONIC of the sender, ns). Readers ignore unknown fields
-and drop (and count) messages that miss a required field; :func:`decode` raises
-:class:`MessageError` with the reason, which the caller counts.
+Every key is ``loadcam/<vehicle_id>/<topic>``; each JSON topic points at its message type in
+:mod:`loadcam.schema`. :func:`decode` returns that type or raises :class:`MessageError`
+whose ``reason`` the caller counts; :func:`encode` writes one (schema 1).
 """
 
 from __future__ import annotations
@@ -14,24 +13,28 @@ import re
 from dataclasses import dataclass
 from typing import Any
 
+import msgspec
+
+from loadcam import schema
+from loadcam.errors import MessageError as MessageError  # re-exported
+from loadcam.schema import SCHEMA, Message
 from loadcam.timing import now_ns
 
-SCHEMA = 1
 PREFIX = "loadcam"
 VEHICLE_ID_RE = re.compile(r"^[a-z0-9_-]+$")
-
-MODES = ("manual", "position_hold", "swing_free_loiter", "swing_free_trajectory")
-TRAJECTORY_KINDS = ("circle", "figure8", "step")
 
 
 @dataclass(frozen=True)
 class Topic:
     name: str
     rate_hz: float  # expected rate; 0 = on demand (never stale)
-    required: tuple[str, ...]
+    # The message type; None for a JSON object checked elsewhere (config/detect: the config).
+    type: type[Message] | None = None
     json: bool = True  # False: binary payload (camera frames, preview JPEG)
-    # Field kinds checked by decode when the field is present (see FIELD_KINDS).
-    kinds: tuple[tuple[str, str], ...] = ()
+
+    @property
+    def required(self) -> tuple[str, ...]:
+        return () if self.type is None else schema.required_fields(self.type)
 
     def stale_after_s(self, periods: float = 3.0) -> float:
         """How old the newest message may be before a consumer calls it stale."""
@@ -41,90 +44,22 @@ class Topic:
 TOPICS: dict[str, Topic] = {
     t.name: t
     for t in (
-        Topic(
-            "load",
-            30.0,
-            (
-                "seq",
-                "t_capture_ns",
-                "valid",
-                "pixel",
-                "area_px",
-                "load_ned_m",
-                "swing_rad",
-                "latency_ms",
-            ),
-            kinds=(
-                ("seq", "int"),
-                ("t_capture_ns", "int"),
-                ("valid", "bool"),
-                ("pixel", "vec2?"),
-                ("area_px", "num"),
-                ("load_ned_m", "vec3?"),
-                ("swing_rad", "vec2?"),
-                ("latency_ms", "num"),
-            ),
-        ),
-        Topic(
-            "status",
-            2.0,
-            ("process", "state", "fps", "counters", "last_error"),
-            kinds=(
-                ("process", "str"),
-                ("state", "str"),
-                ("fps", "num"),
-                ("counters", "dict"),
-                ("last_error", "str?"),
-            ),
-        ),
-        Topic("preview", 0.0, (), json=False),
-        Topic(
-            "vehicle/attitude",
-            100.0,
-            ("roll_rad", "pitch_rad", "yaw_rad"),
-            kinds=(("roll_rad", "num"), ("pitch_rad", "num"), ("yaw_rad", "num")),
-        ),
-        Topic(
-            "vehicle/pose",
-            100.0,
-            ("pos_ned_m", "yaw_rad"),
-            kinds=(("pos_ned_m", "vec3"), ("vel_ned_m_s", "vec3?"), ("yaw_rad", "num")),
-        ),
-        Topic("sim/truth", 100.0, ("t_sim_s", "vehicle_pos_ned_m", "load_ned_m", "swing_rad")),
-        Topic("control/state", 20.0, ("mode", "setpoint_ned_m", "rc_us"), kinds=(("mode", "str"),)),
-        Topic("control/mode", 0.0, ("mode",), kinds=(("mode", "mode"),)),
-        Topic(
-            "control/setpoint",
-            0.0,
-            ("pos_ned_m",),
-            kinds=(("pos_ned_m", "vec3"), ("yaw_rad", "num?")),
-        ),
-        Topic(
-            "control/trajectory",
-            0.0,
-            ("kind", "center_ned_m", "size_m", "period_s", "swing_free"),
-            kinds=(
-                ("kind", "trajectory"),
-                ("center_ned_m", "vec3"),
-                ("size_m", "num"),
-                ("period_s", "num"),
-                ("swing_free", "bool"),
-            ),
-        ),
-        Topic("control/arm", 0.0, ("arm",), kinds=(("arm", "bool"),)),
-        Topic("control/manual", 20.0, ("rc_us",), kinds=(("rc_us", "dict"),)),
-        Topic("config/detect", 0.0, ()),
-        Topic("camera/frame", 30.0, (), json=False),
+        Topic("load", 30.0, schema.Load),
+        Topic("status", 2.0, schema.Status),
+        Topic("preview", 0.0, json=False),
+        Topic("vehicle/attitude", 100.0, schema.VehicleAttitude),
+        Topic("vehicle/pose", 100.0, schema.VehiclePose),
+        Topic("sim/truth", 100.0, schema.SimTruth),
+        Topic("control/state", 20.0, schema.ControlState),
+        Topic("control/mode", 0.0, schema.ModeCommand),
+        Topic("control/setpoint", 0.0, schema.SetpointCommand),
+        Topic("control/trajectory", 0.0, schema.TrajectoryCommand),
+        Topic("control/arm", 0.0, schema.ArmCommand),
+        Topic("control/manual", 20.0, schema.ManualCommand),
+        Topic("config/detect", 0.0),
+        Topic("camera/frame", 30.0, json=False),
     )
 }
-
-
-class MessageError(ValueError):
-    """A message that cannot be used; ``reason`` is a short counter name."""
-
-    def __init__(self, reason: str, detail: str) -> None:
-        super().__init__(f"{reason}: {detail}")
-        self.reason = reason
 
 
 def key_for(vehicle_id: str, topic: str) -> str:
@@ -151,68 +86,77 @@ def parse_key(key: str) -> tuple[str, str]:
 def _finite_json(value: Any) -> bool:
     if isinstance(value, float):
         return math.isfinite(value)
-    if isinstance(value, list):
+    if isinstance(value, list | tuple):
         return all(_finite_json(v) for v in value)
     if isinstance(value, dict):
         return all(_finite_json(v) for v in value.values())
     return True
 
 
-def _is_num(v: Any) -> bool:
-    return isinstance(v, int | float) and not isinstance(v, bool)
+def _typed(topic: str, fields: dict[str, Any], as_type: type[Message] | None = None) -> Any:
+    """``fields`` as the topic's message type (or ``as_type``, a subclass of it that carries
+    extra fields); MessageError (missing_field, bad_type)."""
+    cls = TOPICS[topic].type
+    if as_type is not None:
+        if cls is None or not issubclass(as_type, cls):
+            raise TypeError(f"{as_type.__name__} is not a {topic} message type")
+        cls = as_type
+    if cls is None:
+        return fields
+    try:
+        return msgspec.convert(fields, cls)
+    except msgspec.ValidationError as exc:
+        reason = "missing_field" if "missing required field" in str(exc) else "bad_type"
+        raise MessageError(reason, f"{topic}: {exc}") from exc
 
 
-def _is_vec(v: Any, n: int) -> bool:
-    return isinstance(v, list) and len(v) == n and all(_is_num(x) for x in v)
-
-
-# Field kinds a Topic may declare; a trailing "?" also allows null.
-FIELD_KINDS: dict[str, Any] = {
-    "num": _is_num,
-    "int": lambda v: isinstance(v, int) and not isinstance(v, bool),
-    "bool": lambda v: isinstance(v, bool),
-    "str": lambda v: isinstance(v, str),
-    "dict": lambda v: isinstance(v, dict),
-    "vec2": lambda v: _is_vec(v, 2),
-    "vec3": lambda v: _is_vec(v, 3),
-    "mode": lambda v: v in MODES,
-    "trajectory": lambda v: v in TRAJECTORY_KINDS,
-}
-
-
-def check_kinds(topic: str, msg: dict[str, Any]) -> None:
-    """Raise MessageError("bad_type") when a present field has the wrong kind."""
-    for name, kind in TOPICS[topic].kinds:
-        if name not in msg:
-            continue
-        value = msg[name]
-        nullable = kind.endswith("?")
-        if nullable and value is None:
-            continue
-        if not FIELD_KINDS[kind.rstrip("?")](value):
-            raise MessageError("bad_type", f"{topic}: {name} must be {kind}, got {value!r:.60}")
-
-
-def encode(topic: str, fields: dict[str, Any], *, t_ns: int | None = None) -> bytes:
-    """One message as UTF-8 JSON with ``schema`` and ``t_ns``; refuses NaN and missing fields."""
-    spec = TOPICS[topic]
-    msg = {"schema": SCHEMA, "t_ns": now_ns() if t_ns is None else t_ns, **fields}
-    missing = [f for f in spec.required if f not in msg]
-    if missing:
-        raise MessageError("missing_field", f"{topic} message lacks {', '.join(missing)}")
-    if not _finite_json(msg):
+def message(topic: str, fields: dict[str, Any]) -> Any:
+    """Build ``topic``'s typed message from plain fields (ground tools, scenario scripts),
+    checked as :func:`decode` checks a received one."""
+    if not _finite_json(fields):
         raise MessageError("not_finite", f"{topic} message has NaN or infinity")
-    return json.dumps(msg, separators=(",", ":"), allow_nan=False).encode()
+    return _typed(topic, fields)
 
 
-def decode(topic: str, payload: bytes | str) -> dict[str, Any]:
-    """Parse and check one message; raises MessageError (reason: bad_json, not_object,
-    bad_schema, missing_field, not_finite, bad_type)."""
+def wire_dict(
+    topic: str, msg: Message | dict[str, Any], *, t_ns: int | None = None
+) -> dict[str, Any]:
+    """What :func:`encode` writes, as plain JSON values: ``schema`` and ``t_ns`` first. A
+    dict is checked into the topic's type first (:func:`message`)."""
     spec = TOPICS[topic]
+    if isinstance(msg, dict):
+        msg = message(topic, msg)
+    if spec.type is not None and not isinstance(msg, spec.type):
+        raise MessageError("bad_type", f"{topic} needs a {spec.type.__name__}, got {type(msg)}")
+    fields = schema.to_dict(msg) if isinstance(msg, Message) else dict(msg)
+    stamp = fields.pop("t_ns", 0)
+    fields.pop("schema", None)
+    return {"schema": SCHEMA, "t_ns": t_ns if t_ns is not None else stamp or now_ns(), **fields}
+
+
+def encode(topic: str, msg: Message | dict[str, Any], *, t_ns: int | None = None) -> bytes:
+    """One message as UTF-8 JSON (:func:`wire_dict`); refuses NaN, a missing field and a
+    message of another topic's type."""
+    out = wire_dict(topic, msg, t_ns=t_ns)
+    try:
+        return json.dumps(out, separators=(",", ":"), allow_nan=False).encode()
+    except ValueError as exc:
+        raise MessageError("not_finite", f"{topic} message has NaN or infinity") from exc
+
+
+def decode(topic: str, payload: bytes | str, as_type: type[Message] | None = None) -> Any:
+    """Parse and check one message into the topic's type (:func:`from_json`)."""
     try:
         msg = json.loads(payload)
     except (ValueError, UnicodeDecodeError, RecursionError) as exc:
         raise MessageError("bad_json", f"{topic}: {exc}") from exc
+    return from_json(topic, msg, as_type)
+
+
+def from_json(topic: str, msg: Any, as_type: type[Message] | None = None) -> Any:
+    """Check one parsed JSON message into the topic's type (a dict for ``config/detect``);
+    raises MessageError (reason: not_object, bad_schema, missing_field, not_finite,
+    bad_type)."""
     if not isinstance(msg, dict):
         raise MessageError("not_object", f"{topic}: payload is {type(msg).__name__}, not an object")
     if msg.get("schema") != SCHEMA:
@@ -221,10 +165,6 @@ def decode(topic: str, payload: bytes | str) -> dict[str, Any]:
         )
     if not isinstance(msg.get("t_ns"), int) or isinstance(msg.get("t_ns"), bool):
         raise MessageError("missing_field", f"{topic}: t_ns must be an integer")
-    missing = [f for f in spec.required if f not in msg]
-    if missing:
-        raise MessageError("missing_field", f"{topic}: missing {', '.join(missing)}")
     if not _finite_json(msg):
         raise MessageError("not_finite", f"{topic}: NaN or infinity in message")
-    check_kinds(topic, msg)
-    return msg
+    return _typed(topic, msg, as_type)

@@ -51,6 +51,7 @@ from loadcam.detect.tuning import (
     propose_hsv,
     region_pixels,
 )
+from loadcam.errors import CliError
 from loadcam.track.pipeline import Tracker
 
 _IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
@@ -151,7 +152,7 @@ def _rate_between(first: Any, last: Any) -> dict[str, Any] | None:
     with the newer status's own state; None without status."""
     if first is None or last is None:
         return None
-    a, b = first.msg["counters"], last.msg["counters"]
+    a, b = first.msg.counters, last.msg.counters
     try:
         frames = int(b["frames"]) - int(a["frames"])
         detections = int(b["detections"]) - int(a["detections"])
@@ -161,8 +162,8 @@ def _rate_between(first: Any, last: Any) -> dict[str, Any] | None:
         "frames": frames,
         "detections": detections,
         "rate": detections / frames if frames > 0 else None,
-        "state": last.msg.get("state"),
-        "window_rate": last.msg.get("detection_rate"),
+        "state": last.msg.state,
+        "window_rate": last.msg.detection_rate,
     }
 
 
@@ -173,7 +174,6 @@ def apply_online(
     shows them in force), then measure the detection rate over the frames of the next
     ``watch_s`` seconds from its status counters. Returns (reply, rate or None)."""
     from loadcam.bus import topics
-    from loadcam.cli import CliError
     from loadcam.timing import now_ns
 
     deadline = now_ns() + int(timeout_s * 1e9)
@@ -291,7 +291,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _load_frames(spec: str, cfg: Config, max_frames: int | None) -> tuple[list[Any], Path | None]:
     from loadcam.capture import SourceError, open_source
-    from loadcam.cli import CliError
     from loadcam.timing import now_ns
     from loadcam.types import Frame
 
@@ -320,7 +319,6 @@ def _load_frames(spec: str, cfg: Config, max_frames: int | None) -> tuple[list[A
 
 
 def run(args: argparse.Namespace) -> int:
-    from loadcam.cli import CliError
 
     if (args.hsv_lo is None) != (args.hsv_hi is None):
         raise CliError("give both --hsv-lo and --hsv-hi")

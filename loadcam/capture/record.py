@@ -15,6 +15,7 @@ import yaml
 
 from loadcam.capture.base import FrameSource, SourceError
 from loadcam.config import Config, load_config, to_dict
+from loadcam.errors import CliError
 from loadcam.timing import now_ns
 from loadcam.types import Frame
 
@@ -94,7 +95,6 @@ def record(
 
 def run(args: argparse.Namespace) -> int:
     from loadcam.capture import open_source
-    from loadcam.cli import CliError
 
     if args.frames is not None and args.frames <= 0:
         raise CliError(f"--frames must be > 0, got {args.frames}")

@@ -21,6 +21,7 @@ from loadcam.config import Config, from_dict
 from loadcam.control import inputs as inp
 from loadcam.control import laws
 from loadcam.control.step import Inputs, StepConfig, controller_step, initial_state
+from loadcam.schema import Mode
 from loadcam.types import Attitude
 
 
@@ -39,7 +40,7 @@ def _time_controller(n: int) -> float:
             load = inp.LoadSample(seq, t - 50_000_000, True, (0.1 * math.sin(i / 30), 0.0, 1.0), t)
         cmds: tuple[inp.Command, ...] = ()
         if i == 0:
-            cmds = (inp.ArmRequest(True), inp.ModeRequest("swing_free_loiter"))
+            cmds = (inp.ArmRequest(True), inp.ModeRequest(Mode.SWING_FREE_LOITER))
         st, _ = controller_step(
             st, Inputs(pose, load, Attitude(0.01, 0.02, 0.0), None, cmds), cfg, t
         )

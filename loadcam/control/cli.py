@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from loadcam import watchdog
+from loadcam import schema, watchdog
 from loadcam.bus import topics
 from loadcam.config import Config, load_config
 from loadcam.control import inputs as inp
@@ -36,6 +36,8 @@ from loadcam.control.step import (
     controller_step,
     initial_state,
 )
+from loadcam.errors import CliError
+from loadcam.schema import Mode
 from loadcam.timing import RateKeeper, now_ns
 from loadcam.types import Attitude
 
@@ -69,7 +71,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from loadcam.bus.session import config_from_args
-    from loadcam.cli import CliError
     from loadcam.msp.errors import MspUrlError
     from loadcam.msp.transport import parse_url
 
@@ -208,17 +209,11 @@ class ControlProcess:
             self._load = self._parse(inp.parse_load, item.msg, item.t_rx_ns) or self._load
         pilot = self._pilot(now)
         commands: list[tuple[int, inp.Command]] = []
-        parsers = {
-            "control/mode": inp.parse_mode,
-            "control/setpoint": inp.parse_setpoint,
-            "control/trajectory": inp.parse_trajectory,
-            "control/arm": inp.parse_arm,
-        }
         for topic, q in self.queues.items():
             for rec in q.drain():
                 if rec.msg is None:
                     continue
-                cmd = self._parse(parsers[topic], rec.msg)
+                cmd = self._parse(inp.COMMAND_PARSERS[topic], rec.msg)
                 if cmd is not None:
                     commands.append((rec.t_rx_ns, cmd))
         commands.sort(key=lambda x: x[0])
@@ -343,14 +338,14 @@ class ControlProcess:
         self.attitude_ns = now
         self._publish(
             "vehicle/attitude",
-            {
-                "roll_rad": self.attitude.roll,
-                "pitch_rad": self.attitude.pitch,
-                "yaw_rad": self.attitude.yaw,
-            },
+            schema.VehicleAttitude(
+                roll_rad=self.attitude.roll,
+                pitch_rad=self.attitude.pitch,
+                yaw_rad=self.attitude.yaw,
+            ),
         )
 
-    def _publish(self, topic: str, fields: dict[str, Any]) -> None:
+    def _publish(self, topic: str, fields: schema.Message) -> None:
         """Publish, counting (not raising) a message the bus refuses, so the loop goes on."""
         import zenoh
 
@@ -378,46 +373,46 @@ class ControlProcess:
         ]
         self._publish(
             "control/state",
-            {
-                "mode": out.mode,
-                "armed": out.armed,
-                "setpoint_ned_m": list(out.setpoint) if out.setpoint is not None else None,
-                "rc_us": {**out.sticks.as_dict(), "aux": {str(k): v for k, v in out.aux.items()}},
-                "flags": list(out.flags),
-                "swing": swing,
-                "swing_offset_m": list(out.swing_offset),
-                "events": events,
-                "last_event": self.last_event,
-                "pose_ned_m": list(self.state.pose.pos) if self.state.pose else None,
-                "fc_armed": self.fc_armed,
-            },
+            schema.ControlState(
+                mode=Mode(out.mode),
+                armed=out.armed,
+                setpoint_ned_m=out.setpoint,
+                rc_us={**out.sticks.as_dict(), "aux": {str(k): v for k, v in out.aux.items()}},
+                flags=list(out.flags),
+                swing=swing,
+                swing_offset_m=out.swing_offset,
+                events=events,
+                last_event=self.last_event,
+                pose_ned_m=self.state.pose.pos if self.state.pose else None,
+                fc_armed=self.fc_armed,
+            ),
         )
 
     def publish_status(self, fps: float, overruns: int) -> None:
         self._publish(
             "status",
-            {
-                "process": "control",
-                "state": ("running" if self.link_ok else "fc_link_down")
+            schema.Status(
+                process="control",
+                state=("running" if self.link_ok else "fc_link_down")
                 if not self._stop
                 else "stopping",
-                "fps": round(fps, 2),
-                "counters": {
+                fps=round(fps, 2),
+                counters={
                     **self.counters.values,
                     "loops": self.loops,
                     "overruns": overruns,
                     "msp": self.fc.counters,
                     "bus": self.bus.counters.snapshot(),
                 },
-                "last_error": self.last_error,
-                "overruns": overruns,
-                "link_state": self.fc.link_state,
-                "mode": self.state.mode,
-                "armed": self.state.armed,
-                "fc_armed": self.fc_armed,
-                "fc_arming_disabled": self.fc_arming_disabled,
-                "last_event": self.last_event,
-            },
+                last_error=self.last_error,
+                overruns=overruns,
+                link_state=self.fc.link_state,
+                mode=Mode(self.state.mode),
+                armed=self.state.armed,
+                fc_armed=self.fc_armed,
+                fc_arming_disabled=self.fc_arming_disabled,
+                last_event=self.last_event,
+            ),
         )
 
     def log_row(self, out: Outputs, now: int) -> None:

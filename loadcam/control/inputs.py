@@ -1,8 +1,8 @@
-"""The controller's inputs as small validated types, parsed from decoded bus messages.
+"""The controller's inputs as small validated types, parsed from typed bus messages.
 
-Every parser takes a message already checked by :func:`loadcam.bus.topics.decode` (schema,
-required fields, no NaN) and checks the shapes and ranges the controller relies on; a bad
-message raises :class:`InputError` whose ``reason`` the process counts. Times: ``rx_ns``
+Every parser takes a message already checked by :func:`loadcam.bus.topics.decode` (types,
+required fields, no NaN) and checks the ranges the controller relies on; a bad message
+raises :class:`InputError` whose ``reason`` the process counts. Times: ``rx_ns``
 is when the message arrived here (CLOCK_MONOTONIC), used for staleness, because a pose
 source's clock may be another host's; ``t_capture_ns`` of a load is the tracker's clock on
 this vehicle, used for latency compensation.
@@ -11,12 +11,24 @@ this vehicle, used for latency compensation.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 from loadcam.control.laws import Sticks, Vec3
-from loadcam.control.modes import MODE_TABLE
 from loadcam.control.trajectory import TrajectorySpec
+from loadcam.schema import (
+    REQUESTABLE_TRAJECTORIES,
+    SELECTABLE_MODES,
+    ArmCommand,
+    Load,
+    ManualCommand,
+    Mode,
+    ModeCommand,
+    SetpointCommand,
+    TrajectoryCommand,
+    VehiclePose,
+)
 
 
 class InputError(ValueError):
@@ -62,7 +74,7 @@ class PilotInput:
 
 @dataclass(frozen=True)
 class ModeRequest:
-    mode: str
+    mode: Mode
 
 
 @dataclass(frozen=True)
@@ -84,113 +96,86 @@ class ArmRequest:
 Command = ModeRequest | SetpointRequest | TrajectoryRequest | ArmRequest
 
 
-def _vec3(msg: dict[str, Any], name: str, reason: str) -> Vec3:
-    v = msg.get(name)
-    if not (
-        isinstance(v, list)
-        and len(v) == 3
-        and all(isinstance(x, int | float) and not isinstance(x, bool) for x in v)
-        and all(math.isfinite(x) for x in v)
-    ):
-        raise InputError(reason, f"{name} must be [n, e, d] finite numbers, got {v!r}")
+def _finite(v: tuple[float, ...], name: str, reason: str) -> Vec3:
+    if len(v) != 3 or not all(math.isfinite(x) for x in v):
+        raise InputError(reason, f"{name} must be [n, e, d] finite numbers, got {list(v)}")
     return (float(v[0]), float(v[1]), float(v[2]))
 
 
-def _number(msg: dict[str, Any], name: str, reason: str) -> float:
-    v = msg.get(name)
-    if not (isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)):
-        raise InputError(reason, f"{name} must be a finite number, got {v!r}")
-    return float(v)
-
-
-def parse_pose(msg: dict[str, Any], rx_ns: int) -> PoseSample:
-    pos = _vec3(msg, "pos_ned_m", "bad_pose")
-    vel = _vec3(msg, "vel_ned_m_s", "bad_pose") if msg.get("vel_ned_m_s") is not None else None
-    yaw = _number(msg, "yaw_rad", "bad_pose")
+def parse_pose(msg: VehiclePose, rx_ns: int) -> PoseSample:
+    pos = _finite(msg.pos_ned_m, "pos_ned_m", "bad_pose")
+    vel = None if msg.vel_ned_m_s is None else _finite(msg.vel_ned_m_s, "vel_ned_m_s", "bad_pose")
     if max(abs(x) for x in pos) > 1e5:
         raise InputError("bad_pose", f"pos_ned_m out of range: {list(pos)}")
-    t_ns = msg.get("t_ns")
-    return PoseSample(pos, vel, yaw, rx_ns, t_ns if isinstance(t_ns, int) else None)
+    return PoseSample(pos, vel, float(msg.yaw_rad), rx_ns, msg.t_ns or None)
 
 
-def parse_load(msg: dict[str, Any], rx_ns: int) -> LoadSample:
-    seq, t_cap, valid = msg.get("seq"), msg.get("t_capture_ns"), msg.get("valid")
-    if not isinstance(seq, int) or isinstance(seq, bool):
-        raise InputError("bad_load", f"seq must be an integer, got {seq!r}")
-    if not isinstance(t_cap, int) or isinstance(t_cap, bool):
-        raise InputError("bad_load", f"t_capture_ns must be an integer, got {t_cap!r}")
-    if not isinstance(valid, bool):
-        raise InputError("bad_load", f"valid must be true or false, got {valid!r}")
+def parse_load(msg: Load, rx_ns: int) -> LoadSample:
     load = None
-    if valid:
-        load = _vec3(msg, "load_ned_m", "bad_load")
+    if msg.valid:
+        if msg.load_ned_m is None:
+            raise InputError("bad_load", "a valid load needs load_ned_m")
+        load = _finite(msg.load_ned_m, "load_ned_m", "bad_load")
         if not load[2] > 0:
             raise InputError("bad_load", f"load_ned_m must hang below (d > 0), got {list(load)}")
-    return LoadSample(seq, t_cap, valid, load, rx_ns)
+    return LoadSample(msg.seq, msg.t_capture_ns, msg.valid, load, rx_ns)
 
 
-def parse_mode(msg: dict[str, Any]) -> ModeRequest:
-    mode = msg.get("mode")
-    if not isinstance(mode, str) or mode not in MODE_TABLE or not MODE_TABLE[mode].selectable:
-        names = ", ".join(m for m, s in MODE_TABLE.items() if s.selectable)
-        raise InputError("unknown_mode", f"mode must be one of {names}, got {mode!r}")
-    return ModeRequest(mode)
+def parse_mode(msg: ModeCommand) -> ModeRequest:
+    if msg.mode not in SELECTABLE_MODES:
+        names = ", ".join(SELECTABLE_MODES)
+        raise InputError("unknown_mode", f"mode must be one of {names}, got {str(msg.mode)!r}")
+    return ModeRequest(msg.mode)
 
 
-def parse_setpoint(msg: dict[str, Any]) -> SetpointRequest:
-    pos = _vec3(msg, "pos_ned_m", "bad_setpoint")
-    yaw = _number(msg, "yaw_rad", "bad_setpoint") if msg.get("yaw_rad") is not None else None
-    return SetpointRequest(pos, yaw)
+def parse_setpoint(msg: SetpointCommand) -> SetpointRequest:
+    pos = _finite(msg.pos_ned_m, "pos_ned_m", "bad_setpoint")
+    return SetpointRequest(pos, None if msg.yaw_rad is None else float(msg.yaw_rad))
 
 
-def parse_trajectory(msg: dict[str, Any]) -> TrajectoryRequest:
-    kind = msg.get("kind")
-    center = _vec3(msg, "center_ned_m", "bad_trajectory")
-    size = _number(msg, "size_m", "bad_trajectory")
-    period = _number(msg, "period_s", "bad_trajectory")
-    swing_free = msg.get("swing_free")
-    if not isinstance(swing_free, bool):
-        raise InputError("bad_trajectory", f"swing_free must be true or false, got {swing_free!r}")
-    yaw = _number(msg, "yaw_rad", "bad_trajectory") if msg.get("yaw_rad") is not None else 0.0
-    if kind not in ("circle", "figure8", "step"):
-        raise InputError("bad_trajectory", f"kind must be circle, figure8 or step, got {kind!r}")
+def parse_trajectory(msg: TrajectoryCommand) -> TrajectoryRequest:
+    if msg.kind not in REQUESTABLE_TRAJECTORIES:
+        names = ", ".join(REQUESTABLE_TRAJECTORIES)
+        raise InputError("bad_trajectory", f"kind must be one of {names}, got {str(msg.kind)!r}")
+    center = _finite(msg.center_ned_m, "center_ned_m", "bad_trajectory")
+    yaw = 0.0 if msg.yaw_rad is None else float(msg.yaw_rad)
     try:
-        spec = TrajectorySpec(str(kind), center, size, period, yaw, swing_free=swing_free)
+        spec = TrajectorySpec(
+            msg.kind, center, float(msg.size_m), float(msg.period_s), yaw, swing_free=msg.swing_free
+        )
     except ValueError as exc:
         raise InputError("bad_trajectory", str(exc)) from exc
     return TrajectoryRequest(spec)
 
 
-def parse_arm(msg: dict[str, Any]) -> ArmRequest:
-    arm = msg.get("arm")
-    if not isinstance(arm, bool):
-        raise InputError("bad_arm", f"arm must be true or false, got {arm!r}")
-    return ArmRequest(arm)
+def parse_arm(msg: ArmCommand) -> ArmRequest:
+    return ArmRequest(msg.arm)
 
 
-def _us(v: Any, name: str) -> int:
-    if not (isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)):
-        raise InputError("bad_manual", f"rc_us.{name} must be a number of µs, got {v!r}")
-    if not 800 <= v <= 2200:
+def _us(v: float, name: str) -> int:
+    if not math.isfinite(v) or not 800 <= v <= 2200:
         raise InputError("bad_manual", f"rc_us.{name} must be in 800..2200 µs, got {v!r}")
     return round(min(max(v, 1000), 2000))
 
 
-def parse_manual(msg: dict[str, Any], rx_ns: int) -> PilotInput:
-    rc = msg.get("rc_us")
-    if not isinstance(rc, dict):
-        raise InputError("bad_manual", f"rc_us must be an object, got {rc!r}")
-    missing = [k for k in ("roll", "pitch", "yaw", "throttle") if k not in rc]
-    if missing:
-        raise InputError("bad_manual", f"rc_us lacks {', '.join(missing)}")
+def parse_manual(msg: ManualCommand, rx_ns: int) -> PilotInput:
+    rc = msg.rc_us
     sticks = Sticks(
-        _us(rc["roll"], "roll"),
-        _us(rc["pitch"], "pitch"),
-        _us(rc["yaw"], "yaw"),
-        _us(rc["throttle"], "throttle"),
+        _us(rc.roll, "roll"),
+        _us(rc.pitch, "pitch"),
+        _us(rc.yaw, "yaw"),
+        _us(rc.throttle, "throttle"),
     )
-    aux_raw = rc.get("aux", [])
-    if not isinstance(aux_raw, list) or len(aux_raw) > 14:
-        raise InputError("bad_manual", f"rc_us.aux must be a list of up to 14 µs, got {aux_raw!r}")
-    aux = tuple(_us(v, f"aux[{i}]") for i, v in enumerate(aux_raw))
+    if len(rc.aux) > 14:
+        raise InputError("bad_manual", f"rc_us.aux must be up to 14 channels, got {len(rc.aux)}")
+    aux = tuple(_us(v, f"aux[{i}]") for i, v in enumerate(rc.aux))
     return PilotInput(sticks, aux, rx_ns)
+
+
+# topic -> the parser of a ground command, for the loops that drain the command queues
+COMMAND_PARSERS: dict[str, Callable[[Any], Command]] = {
+    "control/mode": parse_mode,
+    "control/setpoint": parse_setpoint,
+    "control/trajectory": parse_trajectory,
+    "control/arm": parse_arm,
+}

@@ -10,12 +10,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from loadcam.bus.topics import MODES as SELECTABLE_MODES
+from loadcam.schema import SELECTABLE_MODES, Mode
 
 
 @dataclass(frozen=True)
 class ModeSpec:
-    name: str
+    name: Mode
     automatic: bool  # loadcam computes the sticks (else: the pilot's, or failsafe's)
     holds_position: bool  # the position controller runs
     swing_damping: bool  # eqs 7.34/7.35 move the setpoint (trajectory: when it asks)
@@ -25,11 +25,11 @@ class ModeSpec:
     description: str
 
 
-MODE_TABLE: dict[str, ModeSpec] = {
+MODE_TABLE: dict[str, ModeSpec] = {  # keyed by Mode (a str)
     m.name: m
     for m in (
         ModeSpec(
-            "manual",
+            Mode.MANUAL,
             False,
             False,
             False,
@@ -39,7 +39,7 @@ MODE_TABLE: dict[str, ModeSpec] = {
             "the pilot flies (the FC self-levels roll and pitch); loadcam passes sticks through",
         ),
         ModeSpec(
-            "position_hold",
+            Mode.POSITION_HOLD,
             True,
             True,
             False,
@@ -49,7 +49,7 @@ MODE_TABLE: dict[str, ModeSpec] = {
             "holds the position, heading and height (the setpoint)",
         ),
         ModeSpec(
-            "swing_free_loiter",
+            Mode.SWING_FREE_LOITER,
             True,
             True,
             True,
@@ -59,7 +59,7 @@ MODE_TABLE: dict[str, ModeSpec] = {
             "holds the position and damps the load's swing (eq 7.34)",
         ),
         ModeSpec(
-            "swing_free_trajectory",
+            Mode.SWING_FREE_TRAJECTORY,
             True,
             True,
             True,
@@ -69,7 +69,7 @@ MODE_TABLE: dict[str, ModeSpec] = {
             "tracks a trajectory while damping the swing (eq 7.35)",
         ),
         ModeSpec(
-            "failsafe",
+            Mode.FAILSAFE,
             True,
             False,
             False,
@@ -81,7 +81,8 @@ MODE_TABLE: dict[str, ModeSpec] = {
     )
 }
 
-assert all(m in MODE_TABLE for m in SELECTABLE_MODES)
+assert set(MODE_TABLE) == set(Mode)
+assert all(MODE_TABLE[m].selectable == (m in SELECTABLE_MODES) for m in Mode)
 
 # Causes of a mode change, as published in control/state and logged.
 CAUSES = (

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from loadcam.control.blackbox import Log, LogError, number, read_log
+from loadcam.errors import CliError
 
 MAX_GAP_S = 0.5  # a longer gap between rows (a restart) does not count as time in a mode
 
@@ -150,7 +151,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from loadcam.cli import CliError
     from loadcam.plot import PlotError
 
     logs: list[Log] = []

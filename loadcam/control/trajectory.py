@@ -23,8 +23,9 @@ import math
 from dataclasses import dataclass
 
 from loadcam.control.laws import Target, Vec3
+from loadcam.schema import TrajectoryKind
 
-KINDS = ("hover", "step", "point", "circle", "figure8")
+KINDS = tuple(TrajectoryKind)
 
 
 @dataclass(frozen=True)

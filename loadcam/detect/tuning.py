@@ -17,6 +17,7 @@ import numpy as np
 
 from loadcam.config import DetectConfig
 from loadcam.detect.core import open_mask, threshold
+from loadcam.schema import Load
 
 HSV = list[int]
 HUE_PERIOD = 180  # OpenCV 8-bit hue: 0..179
@@ -128,8 +129,8 @@ class Evaluation:
 
 
 def evaluate(
-    frames: Sequence[Any], process: Callable[[Any], dict[str, Any]]
-) -> tuple[Evaluation, list[dict[str, Any]]]:
+    frames: Sequence[Any], process: Callable[[Any], Load]
+) -> tuple[Evaluation, list[Load]]:
     """Run ``process`` (the real tracker's ``Tracker(cfg).process``: frame -> ``load``
     message) over ``frames``; the tally and every message."""
     ev = Evaluation()
@@ -138,9 +139,9 @@ def evaluate(
         msg = process(frame)
         msgs.append(msg)
         ev.frames += 1
-        found = msg["pixel"] is not None
+        found = msg.pixel is not None
         ev.detected += found
-        ev.valid += bool(msg["valid"])
+        ev.valid += bool(msg.valid)
         truth = frame.truth or {}
         if "visible" in truth:
             if truth["visible"]:
@@ -153,7 +154,7 @@ def evaluate(
 
 def contact_sheet(
     frames: Sequence[Any],
-    msgs: Sequence[dict[str, Any]],
+    msgs: Sequence[Load],
     params: DetectConfig,
     *,
     samples: int = 8,
@@ -173,14 +174,14 @@ def contact_sheet(
         over = image.copy()
         over[mask > 0] = (0.4 * over[mask > 0] + 0.6 * np.array([0, 0, 255])).astype(np.uint8)
         msg = msgs[i]
-        if msg["pixel"] is not None:
-            u, v = (round(c) for c in msg["pixel"])
-            colour = (0, 255, 0) if msg["valid"] else (0, 255, 255)
-            r = max(4, round(math.sqrt(max(float(msg["area_px"]), 1.0) / math.pi)))
+        if msg.pixel is not None:
+            u, v = (round(c) for c in msg.pixel)
+            colour = (0, 255, 0) if msg.valid else (0, 255, 255)
+            r = max(4, round(math.sqrt(max(float(msg.area_px), 1.0) / math.pi)))
             cv2.circle(over, (u, v), r + 3, colour, 2, cv2.LINE_AA)
         scale = width / over.shape[1]
         tile = cv2.resize(over, (width, round(over.shape[0] * scale)), interpolation=cv2.INTER_AREA)
-        label = f"#{frames[i].seq} {msg['reason'] if not msg['valid'] else 'ok'}"
+        label = f"#{frames[i].seq} {msg.reason if not msg.valid else 'ok'}"
         cv2.putText(tile, label, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 3)
         cv2.putText(tile, label, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1)
         tiles.append(tile)

@@ -27,6 +27,7 @@ import numpy as np
 import yaml
 
 from loadcam.config import Config, load_config, replace_section, to_dict
+from loadcam.errors import CliError
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 MIN_IMAGES_DEFAULT = 5
@@ -242,7 +243,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from loadcam.cli import CliError
 
     folder = Path(args.images)
     if not folder.is_dir():

@@ -20,6 +20,7 @@ import time
 from collections.abc import Callable
 from typing import Any, TypeVar
 
+from loadcam.errors import CliError
 from loadcam.msp.client import MspClient, client_from_config
 from loadcam.msp.errors import MspDecodeError, MspError, MspErrorReply, MspLinkDown, MspTimeout
 from loadcam.msp.messages import Status, attitude_from_msp
@@ -87,7 +88,6 @@ def _status_text(status: Status | None) -> str:
 
 
 def _open(args: argparse.Namespace) -> MspClient:
-    from loadcam.cli import CliError
     from loadcam.config import load_config
 
     config = load_config(args.config)
@@ -209,7 +209,6 @@ def _watch(client: MspClient, args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    from loadcam.cli import CliError
 
     client = _open(args)
     try:

@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 from loadcam.config import load_config
+from loadcam.errors import CliError
 from loadcam.render.recording import KINDS, write_recording
 
 MAX_FRAMES = 100_000
@@ -36,7 +37,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from loadcam.cli import CliError
 
     if not 1 <= args.frames <= MAX_FRAMES:
         raise CliError(f"--frames must be in 1..{MAX_FRAMES}, got {args.frames}")

@@ -37,6 +37,7 @@ from types import FrameType
 from typing import Any
 
 from loadcam.config import Config, ConfigError, load_config, replace_section
+from loadcam.errors import CliError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -86,7 +87,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def scenario_list(text: str) -> list[str]:
-    from loadcam.cli import CliError
     from loadcam.sim.scenarios import SCENARIOS
 
     names = list(SCENARIOS) if text == "all" else [n.strip() for n in text.split(",") if n.strip()]
@@ -99,7 +99,6 @@ def scenario_list(text: str) -> list[str]:
 
 
 def config_from_args(args: argparse.Namespace) -> Config:
-    from loadcam.cli import CliError
 
     cfg = load_config(args.config)
     if args.cable_length is not None:
@@ -200,7 +199,6 @@ def _sigterm(_signum: int, _frame: FrameType | None) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from loadcam.cli import CliError
     from loadcam.sim import report, runner
 
     if args.after_s is not None and args.after_s < 5.0:

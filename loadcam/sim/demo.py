@@ -17,6 +17,8 @@ import signal
 import sys
 from pathlib import Path
 
+from loadcam.errors import CliError
+
 DEMO_SCENARIOS = ["step", "step_no_swing_free"]
 SETTLE_S = 2.0
 AFTER_S = 8.0
@@ -35,7 +37,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from loadcam.cli import CliError
     from loadcam.config import load_config
     from loadcam.sim import report, runner
     from loadcam.sim.cli import _sigterm, run_many

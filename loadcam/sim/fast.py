@@ -28,13 +28,14 @@ from __future__ import annotations
 import collections
 import json
 import math
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from loadcam.bus import topics
 from loadcam.config import Config
+from loadcam.schema import Load, Message, VehiclePose
 from loadcam.sim import report, scenarios
 from loadcam.sim.physics import swing_angles
 from loadcam.sim.runner import SimError, StatusLine, run_meta
@@ -47,14 +48,19 @@ VISIONS = ("model", "render")
 
 
 class _LocalBus:
-    """Stands in for the bus inside one process: keeps the newest pose."""
+    """Stands in for the bus inside one process: keeps the newest pose (checked into its
+    type as a received one is)."""
 
     def __init__(self) -> None:
-        self.pose: tuple[int, dict[str, Any]] | None = None
+        self.pose: tuple[int, VehiclePose] | None = None
 
-    def publish(self, topic: str, fields: dict[str, Any], *, t_ns: int | None = None) -> bytes:
+    def publish(
+        self, topic: str, fields: Message | dict[str, Any], *, t_ns: int | None = None
+    ) -> bytes:
         if topic == "vehicle/pose" and t_ns is not None:
-            self.pose = (t_ns, fields)
+            msg = topics.message(topic, fields) if isinstance(fields, dict) else fields
+            assert isinstance(msg, VehiclePose)
+            self.pose = (t_ns, msg)
         return b""
 
     def put_raw(self, topic: str, payload: bytes, attachment: bytes | None = None) -> None:
@@ -104,15 +110,9 @@ def run_fast(
     cstate = cs.initial_state(scfg)
     period_ns = round(1e9 / cfg.control.rate_hz)
     next_ctrl_ns = T0_NS
-    pending: collections.deque[tuple[int, dict[str, Any]]] = collections.deque()
+    pending: collections.deque[tuple[int, Load]] = collections.deque()
     load: ci.LoadSample | None = None
     commands: list[ci.Command] = []
-    parsers: dict[str, Callable[[dict[str, Any]], ci.Command]] = {
-        "control/mode": ci.parse_mode,
-        "control/setpoint": ci.parse_setpoint,
-        "control/trajectory": ci.parse_trajectory,
-        "control/arm": ci.parse_arm,
-    }
     meta = run_meta(
         scenario,
         cfg,
@@ -121,7 +121,7 @@ def run_fast(
     )
     counts = collections.Counter[str]()
 
-    def see(req: dict[str, Any]) -> dict[str, Any]:
+    def see(req: dict[str, Any]) -> Load:
         """What the tracker publishes for one capture."""
         if tracker is not None and render is not None:
             from loadcam.types import Frame
@@ -142,29 +142,32 @@ def run_fast(
         se += float(rng.normal(0.0, MODEL_NOISE_RAD))
         v = np.array([math.tan(se), math.tan(sn), 1.0])
         est = cfg.load.cable_length_m * v / float(np.linalg.norm(v))
-        return {
-            "seq": req["seq"],
-            "t_capture_ns": req["t_capture_ns"],
-            "valid": True,
-            "load_ned_m": [float(x) for x in est],
-            "swing_rad": [sn, se],
-            "latency_ms": cfg.camera.latency_ms,
-        }
+        return Load(
+            seq=req["seq"],
+            t_capture_ns=req["t_capture_ns"],
+            valid=True,
+            pixel=None,  # model vision measures no image
+            area_px=0.0,
+            load_ned_m=(float(est[0]), float(est[1]), float(est[2])),
+            swing_rad=(sn, se),
+            latency_ms=cfg.camera.latency_ms,
+            reason="ok",
+        )
 
     def control_tick(now_ns: int) -> None:
         nonlocal cstate, load
         while pending and pending[0][0] <= now_ns:
             rx_ns, msg = pending.popleft()
-            sw = msg.get("swing_rad") or [math.nan, math.nan]
+            sw = msg.swing_rad or (math.nan, math.nan)
             track_log.write(
                 {
                     "t_rx_ns": rx_ns,
-                    "seq": msg["seq"],
-                    "t_capture_ns": msg["t_capture_ns"],
-                    "valid": bool(msg.get("valid")),
+                    "seq": msg.seq,
+                    "t_capture_ns": msg.t_capture_ns,
+                    "valid": msg.valid,
                     "swing_n_rad": sw[0],
                     "swing_e_rad": sw[1],
-                    "latency_ms": msg.get("latency_ms", ""),
+                    "latency_ms": msg.latency_ms,
                 }
             )
             try:
@@ -220,8 +223,9 @@ def run_fast(
         while True:
             if isinstance(action, scenarios.Put):
                 try:
-                    commands.append(parsers[action.topic](action.fields))
-                except ci.InputError as exc:
+                    msg = topics.message(action.topic, action.fields)
+                    commands.append(ci.COMMAND_PARSERS[action.topic](msg))
+                except (ci.InputError, topics.MessageError) as exc:
                     counts[exc.reason] += 1
             elif isinstance(action, scenarios.WaitUntil):
                 deadline = world.t_s + action.timeout_s

@@ -251,17 +251,17 @@ def run_scenario(
 
     def drain_loads() -> None:
         for item in loads.drain():
-            m = item.msg or {}
-            sw = m.get("swing_rad") or [math.nan, math.nan]
+            m = item.msg
+            sw = m.swing_rad or (math.nan, math.nan)
             track_log.write(
                 {
                     "t_rx_ns": item.t_rx_ns,
-                    "seq": m.get("seq", ""),
-                    "t_capture_ns": m.get("t_capture_ns", ""),
-                    "valid": bool(m.get("valid")),
+                    "seq": m.seq,
+                    "t_capture_ns": m.t_capture_ns,
+                    "valid": m.valid,
                     "swing_n_rad": sw[0],
                     "swing_e_rad": sw[1],
-                    "latency_ms": m.get("latency_ms", ""),
+                    "latency_ms": m.latency_ms,
                 }
             )
 
@@ -272,11 +272,11 @@ def run_scenario(
         if world.counters.fatal:
             raise SimError(world.counters.fatal)
         state, _ = world.snapshot()
-        cs = control_state.get() or {}
+        cs = control_state.get()
         q = state.vehicle_pos
         status.show(
             f"[{scenario.name}] t={world.t_s:5.1f}s {label:<9} swing={math.degrees(swing_magnitude(state.load_vector)):5.1f}° "
-            f"pos=({q[0]:+.2f},{q[1]:+.2f},{-q[2]:.2f}) mode={cs.get('mode', '-')} "
+            f"pos=({q[0]:+.2f},{q[1]:+.2f},{-q[2]:.2f}) mode={cs.mode if cs is not None else '-'} "
             f"fc={'ARMED' if world.armed else 'disarmed'}{' FAILSAFE' if world.failsafe else ''} "
             f"frames={world.counters.frames_sent} loads={track_log.rows} lag={world.counters.lag_s * 1000:.0f}ms"
         )

@@ -19,6 +19,7 @@ from typing import Any
 
 from loadcam.capture.files import FolderSource
 from loadcam.config import Config, load_config
+from loadcam.schema import to_dict
 from loadcam.track.pipeline import Tracker
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -58,7 +59,8 @@ def replay(
     with source:
         for frame in source:
             msg = tracker.process(frame)
-            out.append(normalise({k: v for k, v in msg.items() if k not in CLOCK_FIELDS}))
+            fields = to_dict(msg)
+            out.append(normalise({k: v for k, v in fields.items() if k not in CLOCK_FIELDS}))
             if progress is not None:
                 progress(len(out))
     return out

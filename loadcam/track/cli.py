@@ -16,15 +16,17 @@ import os
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import IO, Any
+from typing import IO
 
 from loadcam.bus.topics import encode
 from loadcam.capture import SPEC_FORMS, FrameSource, SourceError, open_source
 from loadcam.config import Config, load_config
+from loadcam.errors import CliError
+from loadcam.schema import Load
 from loadcam.timing import now_ns
 from loadcam.track.pipeline import Tracker
 
-Sink = Callable[[dict[str, Any]], None]
+Sink = Callable[[Load], None]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -59,7 +61,7 @@ class JsonlSink:
         self._out: IO[bytes] = Path(target).open("wb") if self._own else sys.stdout.buffer  # noqa: SIM115
         self.lines = 0
 
-    def __call__(self, msg: dict[str, Any]) -> None:
+    def __call__(self, msg: Load) -> None:
         self._out.write(encode("load", msg) + b"\n")
         self.lines += 1
 
@@ -136,7 +138,6 @@ def _config(args: argparse.Namespace, source: FrameSource) -> Config:
 
 
 def run(args: argparse.Namespace) -> int:
-    from loadcam.cli import CliError
 
     if args.max_frames is not None and args.max_frames <= 0:
         raise CliError(f"--max-frames must be > 0, got {args.max_frames}")

@@ -16,8 +16,7 @@ servo gimbal's state. Per frame:
    from the projected silhouette with the camera model (so lens distortion counts too);
 5. :func:`loadcam.geometry.load_from_pixel`.
 
-``process`` returns the DESIGN.md §3 ``load`` message fields plus ``reason``,
-``attitude_stale``, ``roi`` and ``gimbal_rad``. ``latency_ms``: with ``now_ns`` given, or a
+``process`` returns the ``load`` message (:class:`loadcam.schema.Load`). ``latency_ms``: with ``now_ns`` given, or a
 live tracker (``Tracker(cfg, live=True)``: frames stamped on this host's CLOCK_MONOTONIC),
 ``now - t_capture_ns``; otherwise (recordings, whose clock is not ours) the time this
 ``process`` call took.
@@ -43,6 +42,7 @@ from loadcam.geometry import (
 from loadcam.geometry.camera import CameraModel
 from loadcam.gimbal import GimbalState, gimbal_for_mode
 from loadcam.gimbal import step as gimbal_step
+from loadcam.schema import Load
 from loadcam.timing import now_ns as monotonic_ns
 from loadcam.types import Attitude, Frame
 
@@ -220,7 +220,7 @@ class Tracker:
         *,
         attitude_stale: bool = False,
         now_ns: int | None = None,
-    ) -> dict[str, Any]:
+    ) -> Load:
         t0 = time.perf_counter_ns()
         self.frames += 1
         if attitude is not None:
@@ -275,17 +275,17 @@ class Tracker:
             latency_ms = (monotonic_ns() - frame.t_capture_ns) / 1e6
         else:
             latency_ms = (time.perf_counter_ns() - t0) / 1e6
-        return {
-            "seq": frame.seq,
-            "t_capture_ns": frame.t_capture_ns,
-            "valid": valid,
-            "pixel": None if pixel is None else [pixel[0], pixel[1]],
-            "area_px": result.area_px,
-            "load_ned_m": None if load is None else list(load),
-            "swing_rad": None if swing is None else list(swing),
-            "latency_ms": latency_ms,
-            "reason": "ok" if valid else reason,
-            "attitude_stale": stale,
-            "roi": result.roi is not None,
-            "gimbal_rad": [gimbal[0], gimbal[1]],
-        }
+        return Load(
+            seq=frame.seq,
+            t_capture_ns=frame.t_capture_ns,
+            valid=valid,
+            pixel=None if pixel is None else (pixel[0], pixel[1]),
+            area_px=result.area_px,
+            load_ned_m=None if load is None else (load[0], load[1], load[2]),
+            swing_rad=None if swing is None else (swing[0], swing[1]),
+            latency_ms=latency_ms,
+            reason="ok" if valid else reason,
+            attitude_stale=stale,
+            roi=result.roi is not None,
+            gimbal_rad=(gimbal[0], gimbal[1]),
+        )

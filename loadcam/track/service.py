@@ -49,6 +49,7 @@ from loadcam import watchdog
 from loadcam.bus import topics
 from loadcam.bus.session import Bus, Received
 from loadcam.config import Config, ConfigError, DetectConfig, replace_section, to_dict
+from loadcam.schema import Load, Status, VehicleAttitude
 from loadcam.timing import now_ns
 from loadcam.track.pipeline import Tracker
 from loadcam.types import Attitude, Frame
@@ -61,7 +62,7 @@ _WINDOW = 300  # frames kept for fps, detection rate and latency percentiles
 _HISTORY = 256  # attitude samples kept (2.5 s at 100 Hz)
 _SERVICE_TICK_S = 0.02
 
-Sink = Callable[[dict[str, Any]], None]
+Sink = Callable[[Load], None]
 AttitudeSample = tuple[int, float, float, float]  # t_ns, roll, pitch, yaw
 
 
@@ -127,10 +128,8 @@ class AttitudeHistory:
     def add_received(self, item: Received) -> None:
         """The Zenoh callback (hand-over only): the message is already validated."""
         m = item.msg
-        if m is not None:
-            self.add(
-                int(m["t_ns"]), float(m["roll_rad"]), float(m["pitch_rad"]), float(m["yaw_rad"])
-            )
+        if isinstance(m, VehicleAttitude):
+            self.add(m.t_ns, m.roll_rad, m.pitch_rad, m.yaw_rad)
 
     def at(self, t_ns: int) -> Attitude | None:
         """Interpolated attitude at ``t_ns``, None when stale or never received."""
@@ -149,7 +148,7 @@ class AttitudeHistory:
 def render_preview(
     image: np.ndarray,
     params: DetectConfig,
-    msg: dict[str, Any],
+    msg: Load,
     *,
     width: int = PREVIEW_WIDTH,
     quality: int = PREVIEW_JPEG_QUALITY,
@@ -164,15 +163,15 @@ def render_preview(
     mask = threshold(small, params)
     contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
     cv2.drawContours(small, contours, -1, (0, 255, 255), 1)
-    pixel = msg.get("pixel")
+    pixel = msg.pixel
     if pixel is not None:
         u, v = float(pixel[0]) * scale, float(pixel[1]) * scale
-        r = max(3, round(math.sqrt(max(float(msg.get("area_px") or 0.0), 1.0) / math.pi) * scale))
-        colour = (0, 255, 0) if msg.get("valid") else (0, 0, 255)
+        r = max(3, round(math.sqrt(max(float(msg.area_px), 1.0) / math.pi) * scale))
+        colour = (0, 255, 0) if msg.valid else (0, 0, 255)
         centre = (round(u), round(v))
         cv2.circle(small, centre, r, colour, 1, cv2.LINE_AA)
         cv2.drawMarker(small, centre, colour, cv2.MARKER_CROSS, 8, 1)
-    label = f"#{msg.get('seq')} {'ok' if msg.get('valid') else msg.get('reason', 'miss')}"
+    label = f"#{msg.seq} {'ok' if msg.valid else msg.reason or 'miss'}"
     cv2.putText(small, label, (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1)
     ok, jpeg = cv2.imencode(".jpg", small, [cv2.IMWRITE_JPEG_QUALITY, quality])
     if not ok:
@@ -288,7 +287,7 @@ class TrackService:
             return None, True
         return att, False
 
-    def handle(self, frame: Frame) -> dict[str, Any]:
+    def handle(self, frame: Frame) -> Load:
         """Process one frame and publish its ``load`` message (and a preview when due)."""
         self._handling_since_ns = now_ns()
         try:
@@ -296,7 +295,7 @@ class TrackService:
         finally:
             self._handling_since_ns = 0
 
-    def _handle(self, frame: Frame) -> dict[str, Any]:
+    def _handle(self, frame: Frame) -> Load:
         att, stale = self.attitude_for(frame)
         t0 = now_ns()
         with self._lock:
@@ -307,7 +306,7 @@ class TrackService:
             self.bus.publish("load", msg)
         except topics.MessageError as exc:
             self._error("load_not_sent", f"load #{frame.seq}: {exc}")
-        self.stats.add(t1, bool(msg["valid"]), float(msg["latency_ms"]), (t1 - t0) / 1e6)
+        self.stats.add(t1, msg.valid, float(msg.latency_ms), (t1 - t0) / 1e6)
         wanted = self._preview_wanted is not None and bool(self._preview_wanted)
         if wanted and t1 - self._last_preview_ns >= self.preview_period_ns:
             self._last_preview_ns = t1
@@ -477,7 +476,7 @@ class TrackService:
             return "no_frames"
         return "running"
 
-    def status_fields(self, now: int | None = None) -> dict[str, Any]:
+    def status_fields(self, now: int | None = None) -> Status:
         now = now_ns() if now is None else now
         summary = self.stats.summary(now)
         with self._lock:
@@ -498,26 +497,26 @@ class TrackService:
                 drops[name] = self.counters[name]
         newest = self.attitude.newest_ns()
         last_error = self.last_error or getattr(source, "last_error", "") or ""
-        return {
-            "process": "track",
-            "state": self.current_state(now),
-            "fps": summary["fps"],
-            "detection_rate": summary["detection_rate"],
-            "latency_ms": summary["latency_ms"],
-            "processing_ms": summary["processing_ms"],
-            "drops": drops,
-            "source": {
+        return Status(
+            process="track",
+            state=self.current_state(now),
+            fps=summary["fps"],
+            detection_rate=summary["detection_rate"],
+            latency_ms=summary["latency_ms"],
+            processing_ms=summary["processing_ms"],
+            drops=drops,
+            source={
                 "name": getattr(source, "name", ""),
                 "state": getattr(source, "state", ""),
                 "counters": src_counters,
             },
-            "peers": self._peers,
-            "attitude": {
+            peers=self._peers,
+            attitude={
                 "received": self.attitude.received,
                 "age_ms": None if newest is None else (now - newest) / 1e6,
                 "stale_frames": self.counters.get("attitude_stale", 0),
             },
-            "counters": {
+            counters={
                 "frames": self.stats.frames,
                 **tracker_counters,
                 "config_applied": self.counters.get("config_applied", 0),
@@ -525,8 +524,8 @@ class TrackService:
                 "previews": self.counters.get("previews", 0),
                 "bus": bus_counters,
             },
-            "last_error": last_error,
-        }
+            last_error=last_error,
+        )
 
     def publish_status(self, now: int | None = None) -> None:
         try:

@@ -29,6 +29,8 @@ load:
   diameter_m: 0.1  # [0.005..5.0] the load's size across
   mass_kg: 0.126  # [0.0..100.0] load mass (simulator, controller defaults)
   shape: "sphere"  # [sphere | box] load shape (renderer)
+  cable_diameter_m: 0.003  # [0.0002..0.05] the cable's thickness (renderer; the detector's slit size)
+  cable_rgb: [40, 40, 40]  # [0..255] the cable's colour, R G B
 detect:
   hsv_lo: [0, 0, 0]  # HSV lower bound
   hsv_hi: [179, 255, 60]  # HSV upper bound
@@ -37,19 +39,20 @@ detect:
   kernel_px: 5  # [1..51] morphology kernel size (elliptic)
   erode_iterations: 1  # [0..10] erosion passes (opening)
   dilate_iterations: 1  # [0..10] dilation passes
-  min_circularity: 0.55  # [0.0..1.0] 4*pi*A/P^2 gate; 0 disables
-  min_solidity: 0.8  # [0.0..1.0] area / convex-hull area gate; 0 disables
+  min_circularity: 0.55  # [0.0..1.0] soft gate on the convex hull's 4*pi*A/P^2; 0 disables
+  min_solidity: 0.66  # [0.0..1.0] soft gate on the share of the fitted ellipse the blob fills
   size_gate: 2.0  # [0.0..100.0] accept blobs whose area is within [1/g, g] x the size expected from cable length and load diameter; 0 disables
   roi: true  # search a window around the prediction while tracking
   roi_scale: 3.0  # [1.5..50.0] ROI side as a multiple of the blob size
   max_frame_fraction: 0.25  # [0.0001..1.0] largest blob as a share of the image (a black frame is not a load)
   lost_after_frames: 5  # [1..1000] misses in a row before the tracker drops its prediction
   sphere_correction: true  # move the blob centroid to the projection of the sphere's centre (off-axis ellipse)
-  min_axis_ratio: 0.6  # [0.0..1.0] minor/major axis of the blob's second moments; 0 disables
-  max_ellipse_residual_px: 1.0  # [0.0..100.0] RMS distance of the outline from its fitted ellipse, px; 0 disables
+  min_axis_ratio: 0.6  # [0.0..1.0] soft gate on the fitted ellipse's minor/major axis; 0 disables
+  max_ellipse_residual_px: 1.0  # [0.0..100.0] soft gate on the RMS distance of the outline's inliers from the robustly fitted ellipse, px; 0 disables
   edge_fit: true  # a blob cut by the image edge: centre from the ellipse fitted to its uncut outline
   merged_fit: true  # a blob too big or not round: look for the load's rim in its outline (merged with a patch)
   coarse: true  # full-frame search: find candidate regions on a half-size image first
+  min_score: 0.3  # [0.0..1.0] accept the best blob whose score (size x shape x distance to the prediction, each a soft gate that is 0.5 at its key's value) is at least this; the message's confidence
 control:
   rate_hz: 100.0  # [1.0..1000.0] control loop rate
   max_angle_deg: 30.0  # [1.0..80.0] eq 4.16: RC span is +-max angle

@@ -133,6 +133,12 @@ class LoadConfig:
     diameter_m: float = key(0.10, lo=0.005, hi=5.0, doc="the load's size across")
     mass_kg: float = key(0.126, lo=0.0, hi=100.0, doc="load mass (simulator, controller defaults)")
     shape: str = key("sphere", choices=("sphere", "box"), doc="load shape (renderer)")
+    cable_diameter_m: float = key(
+        0.003, lo=0.0002, hi=0.05, doc="the cable's thickness (renderer; the detector's slit size)"
+    )
+    cable_rgb: list[int] = key(
+        factory=lambda: [40, 40, 40], lo=0, hi=255, length=3, doc="the cable's colour, R G B"
+    )
 
 
 @dataclass(frozen=True)
@@ -144,8 +150,12 @@ class DetectConfig:
     kernel_px: int = key(5, lo=1, hi=51, doc="morphology kernel size (elliptic)")
     erode_iterations: int = key(1, lo=0, hi=10, doc="erosion passes (opening)")
     dilate_iterations: int = key(1, lo=0, hi=10, doc="dilation passes")
-    min_circularity: float = key(0.55, lo=0.0, hi=1.0, doc="4*pi*A/P^2 gate; 0 disables")
-    min_solidity: float = key(0.80, lo=0.0, hi=1.0, doc="area / convex-hull area gate; 0 disables")
+    min_circularity: float = key(
+        0.55, lo=0.0, hi=1.0, doc="soft gate on the convex hull's 4*pi*A/P^2; 0 disables"
+    )
+    min_solidity: float = key(
+        0.66, lo=0.0, hi=1.0, doc="soft gate on the share of the fitted ellipse the blob fills"
+    )
     size_gate: float = key(
         2.0,
         lo=0.0,
@@ -169,13 +179,14 @@ class DetectConfig:
         doc="move the blob centroid to the projection of the sphere's centre (off-axis ellipse)",
     )
     min_axis_ratio: float = key(
-        0.6, lo=0.0, hi=1.0, doc="minor/major axis of the blob's second moments; 0 disables"
+        0.6, lo=0.0, hi=1.0, doc="soft gate on the fitted ellipse's minor/major axis; 0 disables"
     )
     max_ellipse_residual_px: float = key(
         1.0,
         lo=0.0,
         hi=100.0,
-        doc="RMS distance of the outline from its fitted ellipse, px; 0 disables",
+        doc="soft gate on the RMS distance of the outline's inliers from the robustly "
+        "fitted ellipse, px; 0 disables",
     )
     edge_fit: bool = key(
         True,
@@ -187,6 +198,14 @@ class DetectConfig:
     )
     coarse: bool = key(
         True, doc="full-frame search: find candidate regions on a half-size image first"
+    )
+    min_score: float = key(
+        0.3,
+        lo=0.0,
+        hi=1.0,
+        doc="accept the best blob whose score (size x shape x distance to the prediction, "
+        "each a soft gate that is 0.5 at its key's value) is at least this; the message's "
+        "confidence",
     )
 
     def __post_init__(self) -> None:

@@ -60,6 +60,9 @@ class Load(Message, frozen=True, kw_only=True, omit_defaults=True):
     valid: bool
     pixel: Vec2 | None
     area_px: float  # 0 when no blob was measured
+    # 0..1: the detector's score of the chosen blob (size x shape x distance to the
+    # prediction, docs/vision.md); 0 on a miss; absent from older trackers
+    confidence: float | None = None
     load_ned_m: Vec3 | None
     swing_rad: Vec2 | None
     latency_ms: float

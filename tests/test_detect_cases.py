@@ -384,8 +384,12 @@ def test_the_new_gates_are_what_decides() -> None:
     merged = disc(
         cv2.rectangle(ground(20), (300, 225), (420, 255), (50, 50, 50), -1), (300.4, 240.2)
     )
-    assert (
-        detect(merged, dataclasses.replace(DEFAULT, merged_fit=False), HINT).reason == "wrong_size"
-    )
+    # Without the rim search, the load merged with a bar is a blob whose hull is not round:
+    # the miss names the weakest soft gate, and the factors say by how much.
+    r = detect(merged, dataclasses.replace(DEFAULT, merged_fit=False), HINT)
+    assert not r.found and r.reason == "bad_shape" and r.best_reject is not None
+    assert r.best_reject["score"] < DEFAULT.min_score
+    assert r.best_reject["fit"] < 0.5 and r.best_reject["inliers_raw"] < 0.55
+    assert detect(merged, DEFAULT, HINT).found  # the rim search finds it
     lumpy = cv2.fillPoly(ground(21), [_star(300, 240)], DARK)
     assert detect(lumpy, dataclasses.replace(DEFAULT, max_ellipse_residual_px=0), HINT).found

@@ -212,6 +212,7 @@ def test_message_is_a_valid_load_message() -> None:
         "attitude_stale",
         "roi",
         "gimbal_rad",
+        "confidence",
     }
     assert msg.latency_ms == pytest.approx(5.0)
     back = decode("load", encode("load", msg))

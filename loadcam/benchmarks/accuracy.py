@@ -1,6 +1,15 @@
 """``loadcam bench accuracy``: swing-angle accuracy, detection recall and false detections
 on random rendered scenes and on the recordings in ``recorded_frames/``.
 
+**Two renderers** (issue 10): the variation set (:func:`variation_scene`, every variation
+on: cord colour and width from a camera beside the attachment point, specular highlight,
+landing-gear legs hiding the load, load colour black / red (hue wrap) / orange / yellow /
+blue / white on a dark ground, exposure, white balance and vignetting, lens distortion) is
+rendered by loadcam's own renderer and by MuJoCo (:mod:`loadcam.render.mjrender`), and every
+figure is reported for both side by side, with the recall of each variation. The
+detector's defaults were chosen on loadcam's renderer and drawn test scenes; MuJoCo's
+figures are held out (nothing was tuned on them).
+
 Scenes: :func:`loadcam.render.random_scene` with swing up to 35°, roll and pitch up to ±25°,
 any yaw, each gimbal mode in turn (level, servo, fixed), sensor noise and distractors on,
 rendered through the calibrated pinhole camera; the dark ground patches are sized here
@@ -21,6 +30,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 
 from loadcam.capture.files import FolderSource
@@ -134,6 +144,140 @@ def bench_scene(rng: np.random.Generator, i: int) -> tuple[Config, Scene]:
     return cfg, scene
 
 
+# Load colours (B, G, R) and the thresholds a user would set for them (hue +-12 around
+# the colour's, saturation and value floors that hold over the exposure range).
+LOAD_COLOURS: dict[str, tuple[int, int, int]] = {
+    "black": (28, 26, 24),
+    "red": (40, 22, 190),
+    "orange": (20, 110, 235),
+    "yellow": (25, 200, 225),
+    "blue": (190, 90, 25),
+    "white": (232, 232, 228),
+}
+CORDS = {"light": (225, 222, 215), "dark": (35, 35, 38)}  # R, G, B
+DISTORTIONS = {
+    "none": [0.0] * 5,
+    "wide": [-0.3, 0.08, 0.0, 0.0, 0.0],
+    "pincushion": [0.12] + [0.0] * 4,
+}
+VARIATIONS = ("cord", "highlight", "occlusion", "load", "exposure", "distortion")
+
+
+def colour_thresholds(name: str) -> tuple[list[int], list[int]]:
+    """HSV bounds for a load colour (OpenCV H 0..179; red wraps, lo H > hi H)."""
+    if name == "black":
+        return [0, 0, 0], [179, 255, 70]
+    if name == "white":
+        return [0, 0, 120], [179, 60, 255]
+    b, g, r = LOAD_COLOURS[name]
+    hsv = cv2.cvtColor(np.array([[[b, g, r]]], np.uint8), cv2.COLOR_BGR2HSV)[0, 0]
+    h = int(hsv[0])
+    return [(h - 12) % 180, 120, 45], [(h + 12) % 180, 255, 255]
+
+
+def variation_scene(rng: np.random.Generator, i: int) -> tuple[Config, Scene, dict[str, str]]:
+    """Scene ``i`` of the variation set: the benchmark scene (gimbal mode by turn, attitude
+    <= 25 deg, swing <= 35 deg, dark patches, one in ten out of view) with every variation
+    drawn at random: the camera 2-6 cm beside the attachment point and the cord (2-8 mm,
+    light or dark) from it to the load; a glossy or matte load; legs (half the scenes);
+    the load's colour and its thresholds (white on a dark ground); exposure 0.6-1.5 with a
+    white-balance cast and vignetting; no, wide (k1 -0.3) or pincushion lens. Returns the
+    config, the scene and the variation values (for per-variation recall)."""
+    cfg, scene = bench_scene(rng, i)
+    load = str(rng.choice(list(LOAD_COLOURS)))
+    cord = str(rng.choice(list(CORDS)))
+    lens = str(rng.choice(list(DISTORTIONS)))
+    glossy = bool(rng.uniform() < 0.6)
+    legs = bool(rng.uniform() < 0.5)
+    gain = float(rng.uniform(0.6, 1.5))
+    ang = float(rng.uniform(-math.pi, math.pi))
+    off = float(rng.uniform(0.02, 0.06))
+    lo, hi = colour_thresholds(load)
+    cfg = dataclasses.replace(
+        cfg,
+        mount=dataclasses.replace(
+            cfg.mount,
+            camera_from_attachment_m=[
+                off * math.cos(ang),
+                off * math.sin(ang),
+                -float(rng.uniform(0.01, 0.05)),
+            ],
+        ),
+        camera=dataclasses.replace(cfg.camera, dist_coeffs=list(DISTORTIONS[lens])),
+        detect=dataclasses.replace(cfg.detect, hsv_lo=lo, hsv_hi=hi),
+    )
+    patches = scene.patches if load == "black" else ()
+    scene = dataclasses.replace(
+        scene,
+        patches=patches,
+        cable=True,
+        cable_rgb=CORDS[cord],
+        cable_diameter_m=float(rng.uniform(0.002, 0.008)),
+        load_bgr=LOAD_COLOURS[load],
+        load_gloss=float(rng.uniform(0.6, 1.5)) if glossy else 0.0,
+        load_shininess=float(rng.uniform(12.0, 60.0)),
+        leg_length_m=float(rng.uniform(0.15, 0.3)) if legs else 0.0,
+        leg_spread_m=float(rng.uniform(0.25, 0.35)),
+        leg_bgr=(150, 150, 150) if rng.uniform() < 0.5 else (60, 60, 60),
+        exposure_gain=gain,
+        wb_gain_bgr=(float(rng.uniform(0.85, 1.15)), 1.0, float(rng.uniform(0.85, 1.15))),
+        vignette=float(rng.uniform(0.0, 0.4)),
+        ground_gain=0.35 if load == "white" else 1.0,
+        jpeg_quality=int(rng.integers(70, 95)),
+    )
+    values = {
+        "cord": cord,
+        "highlight": "glossy" if glossy else "matte",
+        "occlusion": "legs" if legs else "none",
+        "load": load,
+        "exposure": "dark" if gain < 0.85 else ("bright" if gain > 1.2 else "normal"),
+        "distortion": lens,
+    }
+    return cfg, scene, values
+
+
+def variation_set(n: int, renderer: str, seed: int = 2026) -> dict[str, Any]:
+    """Track ``n`` scenes of the variation set rendered by ``renderer`` (``loadcam`` or
+    ``mujoco``), each from scratch; the figures and per-variation recall."""
+    from loadcam.render.mjrender import render_mujoco
+
+    draw = render if renderer == "loadcam" else render_mujoco
+    tally = Tally()
+    per: dict[str, dict[str, list[int]]] = {v: {} for v in VARIATIONS}
+    conf_ok: list[float] = []
+    conf_false: list[float] = []
+    rng = np.random.default_rng(seed)
+    t_report = now_ns()
+    for i in range(n):
+        cfg, scene, values = variation_scene(rng, i)
+        image, truth = draw(scene, cfg)
+        frame = Frame(image, i, 0, attitude=scene.attitude, gimbal_rad=scene.gimbal_rad)
+        msg = Tracker(cfg).process(frame)
+        _score(tally, msg, truth, scene.load_ned_m, "pinhole")
+        frac = float(truth["visible_fraction"])
+        if frac >= 0.7:
+            for k, v in values.items():
+                hit = per[k].setdefault(v, [0, 0])
+                hit[0] += bool(msg.valid)
+                hit[1] += 1
+        if msg.valid:
+            (conf_ok if frac > 0 else conf_false).append(float(msg.confidence or 0.0))
+        if now_ns() - t_report > 2_000_000_000:
+            t_report = now_ns()
+            print(f"accuracy: {renderer}: {i + 1}/{n} scenes", file=sys.stderr, flush=True)
+    out = tally.summary()
+    del out["swing_error_fov_linear"]
+    out["recall_by_variation"] = {
+        k: {v: {"recall": round(a / b, 4), "n": b} for v, (a, b) in sorted(d.items())}
+        for k, d in per.items()
+    }
+    worst = min((a / b for d in per.values() for a, b in d.values() if b), default=None)
+    out["worst_variation_recall"] = None if worst is None else round(worst, 4)
+    out["confidence_median_true"] = round(float(np.median(conf_ok)), 3) if conf_ok else None
+    out["confidence_max_false"] = round(max(conf_false), 3) if conf_false else None
+    return out
+
+
 def synthetic(n: int) -> dict[str, Any]:
     tally = Tally()
     rng = np.random.default_rng(2017)
@@ -182,6 +326,7 @@ def run(quick: bool = False) -> dict[str, Any]:
         flush=True,
     )
     result: dict[str, Any] = {"synthetic": synthetic(n), "recordings": recordings()}
+    result["renderers"] = renderers(100 if quick else 1000)
     s = result["synthetic"]
     p, f = s["swing_error_pinhole"], s["swing_error_fov_linear"]
     q = s["swing_error_pinhole_partly_in_view"]
@@ -212,3 +357,61 @@ def run(quick: bool = False) -> dict[str, Any]:
 
 def p_ok(value: float | None, target: float) -> bool:
     return value is not None and value <= target
+
+
+TARGETS = {"recall": 0.995, "false": 0.005, "median": 0.1, "p95": 0.5, "variation": 0.98}
+
+
+def renderers(n: int) -> dict[str, Any]:
+    """The variation set on both renderers, side by side (MuJoCo skipped with its reason
+    when it cannot render offscreen here)."""
+    from loadcam.render.mjrender import unavailable_reason
+
+    out: dict[str, Any] = {}
+    for name in ("loadcam", "mujoco"):
+        why = unavailable_reason() if name == "mujoco" else None
+        if why is not None:
+            print(f"accuracy: mujoco: skipped ({why})", flush=True)
+            out[name] = {"skipped": why}
+            continue
+        print(f"accuracy: {name}: {n} variation scenes ...", file=sys.stderr, flush=True)
+        r = variation_set(n, name)
+        p = r["swing_error_pinhole"]
+        r["targets_met"] = {
+            "recall": r["recall"] is not None and r["recall"] >= TARGETS["recall"],
+            "false_detections": r["false_detection_rate"] is not None
+            and r["false_detection_rate"] <= TARGETS["false"],
+            "median": p_ok(p["median_deg"], TARGETS["median"]),
+            "p95": p_ok(p["p95_deg"], TARGETS["p95"]),
+            "every_variation": r["worst_variation_recall"] is not None
+            and r["worst_variation_recall"] >= TARGETS["variation"],
+        }
+        out[name] = r
+    names = [k for k in out if "skipped" not in out[k]]
+    rows = [
+        ("recall (>= 70 % in view)", lambda r: r["recall"], "n", "frames_70pct_in_view"),
+        (
+            "false detections (out of view)",
+            lambda r: r["false_detection_rate"],
+            "n",
+            "frames_without_load",
+        ),
+        ("swing error median deg", lambda r: r["swing_error_pinhole"]["median_deg"], "", ""),
+        ("swing error p95 deg", lambda r: r["swing_error_pinhole"]["p95_deg"], "", ""),
+        ("worst variation recall", lambda r: r["worst_variation_recall"], "", ""),
+        ("confidence median (true)", lambda r: r["confidence_median_true"], "", ""),
+        ("confidence max (false)", lambda r: r["confidence_max_false"], "", ""),
+    ]
+    print("accuracy: variation set, " + " | ".join(names), flush=True)
+    for label, get, _, count in rows:
+        cells = []
+        for k in names:
+            v = get(out[k])
+            cells.append(f"{v}" + (f" (n={out[k][count]})" if count else ""))
+        print(f"accuracy:   {label:32s} " + " | ".join(cells), flush=True)
+    for var in VARIATIONS:
+        for k in names:
+            d = out[k]["recall_by_variation"][var]
+            text = ", ".join(f"{v} {x['recall']} (n={x['n']})" for v, x in d.items())
+            print(f"accuracy:   {k} recall by {var}: {text}", flush=True)
+    return out

@@ -1,6 +1,7 @@
 """The load detector: the six-step colour tracker of thesis §7.3.1 as pure functions."""
 
 from loadcam.detect.core import (
+    FACTORS,
     MISS_REASONS,
     Candidate,
     DetectResult,
@@ -14,6 +15,7 @@ from loadcam.detect.core import (
 )
 
 __all__ = [
+    "FACTORS",
     "MISS_REASONS",
     "Candidate",
     "DetectResult",

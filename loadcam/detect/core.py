@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
@@ -45,6 +46,8 @@ MISS_REASONS = (
     "lost_in_roi",  # nothing in the tracking window and the full-frame fallback was off
 )
 _STAGE = {r: i for i, r in enumerate(MISS_REASONS)}
+# The factors of a blob's score (see ``_score_blob``), each a soft gate in 0..1.
+FACTORS = ("size", "circularity", "fill", "axis", "residual", "fit", "distance", "shape")
 
 
 @dataclass(frozen=True)
@@ -72,6 +75,7 @@ class Candidate:
     axis_ratio: float = 1.0
     ellipse_residual_px: float = 0.0
     cut: bool = False  # touches the image edge (or the ROI's): centre from the ellipse fit
+    factors: dict[str, float] | None = None  # the score's factors and raw measures
 
 
 @dataclass(frozen=True)
@@ -89,6 +93,9 @@ class DetectResult:
     fallback: bool = False  # the ROI missed and the full-frame search answered
     mask: np.ndarray | None = None  # the opened mask (full frame), when asked for
     detail: str = ""  # the one-line explanation of a ``bad_image`` reason
+    confidence: float = 0.0  # the chosen candidate's score (0..1); 0 on a miss
+    # On a miss: the factors of the best-scoring rejected blob (``explain`` reads them).
+    best_reject: dict[str, float] | None = None
 
 
 def _bad_image_reason(image: object) -> str | None:
@@ -154,40 +161,6 @@ def _axis_ratio(m: dict[str, float]) -> float:
     half = 0.5 * (a + b)
     d = math.sqrt(0.25 * (a - b) ** 2 + c * c)
     return math.sqrt(max(half - d, 0.0) / (half + d)) if half + d > 0 else 0.0
-
-
-def _ellipse_fit(
-    contour: np.ndarray,
-    bbox: tuple[int, int, int, int],
-    window: tuple[int, int, int, int],
-    image_wh: tuple[int, int],
-) -> tuple[tuple[float, float] | None, float, bool]:
-    """Fit an ellipse to the outline points that are not on a cut edge (the image border,
-    or a ROI window side inside the image). Returns (centre or None, RMS radial residual px,
-    whether the blob is cut)."""
-    x0, y0, w, h = window
-    lo_x, lo_y = x0, y0  # column x0 / row y0 is the image edge or the ROI's: cut there
-    hi_x, hi_y = min(x0 + w, image_wh[0]) - 1, min(y0 + h, image_wh[1]) - 1
-    bx, by, bw, bh = bbox
-    cut = bx <= lo_x or by <= lo_y or bx + bw - 1 >= hi_x or by + bh - 1 >= hi_y
-    pts = contour.reshape(-1, 2)
-    if cut:
-        xs, ys = pts[:, 0], pts[:, 1]
-        pts = pts[(xs > lo_x) & (ys > lo_y) & (xs < hi_x) & (ys < hi_y)]
-    if len(pts) < 8:
-        return None, math.inf, cut
-    (cx, cy), (da, db), angle = cv2.fitEllipseDirect(pts)
-    if not (da > 1.0 and db > 1.0 and math.isfinite(cx) and math.isfinite(cy)):
-        return None, math.inf, cut
-    t = math.radians(angle)
-    ct, st = math.cos(t), math.sin(t)
-    q = pts.astype(np.float64)
-    dx, dy = q[:, 0] - cx, q[:, 1] - cy
-    xr = (dx * ct + dy * st) * (2.0 / da)
-    yr = (dy * ct - dx * st) * (2.0 / db)
-    r = np.sqrt(xr * xr + yr * yr) - 1.0
-    residual = math.sqrt(float(r @ r) / len(r)) * 0.5 * min(da, db)
-    return (float(cx), float(cy)), residual, cut
 
 
 def _circle_by_edges(
@@ -277,6 +250,223 @@ def _filled_share(mask: np.ndarray, centre: tuple[float, float], radius: float) 
     return float((mask[y0:y1, x0:x1][inside] > 0).mean())
 
 
+def _logistic(x: float) -> float:
+    if x >= 30.0:
+        return 1.0
+    if x <= -30.0:
+        return 0.0
+    return 1.0 / (1.0 + math.exp(-x))
+
+
+# The soft gates: each factor is logistic((measure - gate) / width), 0.5 at the gate.
+_W_SIZE = 0.15  # in |ln(area / expected)|
+_W_SHAPE = 0.04  # circularity, axis ratio
+_W_FILL = 0.02
+_W_RESIDUAL_PX = 0.25
+_MIN_INLIERS, _W_INLIERS = 0.45, 0.04  # share of the outline on the fitted ellipse
+_MIN_ARC_CUT = 0.35
+_MIN_ARC, _W_ARC = 0.55, 0.015  # share of the angles around the centre the inliers cover
+_CLEAN_FILL = 0.985  # fill above this and uncut: the filled region's centroid is the centre
+
+
+def _ellipse_residuals(q: np.ndarray, fit: Any) -> np.ndarray:
+    """Signed radial distance (px, approximately) of points (N, 2) from an ellipse."""
+    (cx, cy), (da, db), angle = fit
+    t = math.radians(angle)
+    ct, st = math.cos(t), math.sin(t)
+    dx, dy = q[:, 0] - cx, q[:, 1] - cy
+    xr = (dx * ct + dy * st) * (2.0 / da)
+    yr = (dy * ct - dx * st) * (2.0 / db)
+    return np.asarray((np.sqrt(xr * xr + yr * yr) - 1.0) * (0.25 * (da + db)))
+
+
+def _circle_fit(q: np.ndarray) -> tuple[float, float, float] | None:
+    """Algebraic least-squares circle (Kasa) through points (N, 2): (cx, cy, radius)."""
+    q = np.asarray(q, np.float64)
+    if len(q) < 3:
+        return None
+    a = np.column_stack([q[:, 0], q[:, 1], np.ones(len(q))])
+    b = -(q[:, 0] ** 2 + q[:, 1] ** 2)
+    sol, *_ = np.linalg.lstsq(a, b, rcond=None)
+    cx, cy = -0.5 * sol[0], -0.5 * sol[1]
+    r2 = cx * cx + cy * cy - sol[2]
+    if not (r2 > 1.0 and math.isfinite(r2)):
+        return None
+    return float(cx), float(cy), math.sqrt(r2)
+
+
+def _robust_ellipse(
+    pts: np.ndarray, seed: np.ndarray, cut: bool = False
+) -> tuple[tuple[float, float], tuple[float, float], float, float, np.ndarray] | None:
+    """Fit an ellipse to outline points (N, 2), dropping the points off it (a slit cut by
+    a cord, a notch from a highlight, the chord where a leg hides the load, a tail) and
+    refitting with a shrinking tolerance. ``seed`` (the hull's vertices, which slits and
+    notches do not reach) gives the first fit. Returns (centre, (axis a, axis b) px, angle
+    deg, RMS radial residual of the inliers px, the inlier mask) or None."""
+    q = pts.astype(np.float64)
+    # A circle first (three parameters cannot bend round a chord or a slit the way an
+    # ellipse's five can): from the hull's vertices, then the outline's points near it.
+    circle = _circle_fit(seed if len(seed) >= 6 else q)
+    if circle is None:
+        return None
+    for share in (0.25, 0.12):
+        cx, cy, rad = circle
+        d = np.abs(np.hypot(q[:, 0] - cx, q[:, 1] - cy) - rad)
+        keep = d < max(1.0, share * rad)
+        if int(keep.sum()) < 8:
+            return None
+        circle = _circle_fit(q[keep])
+        if circle is None:
+            return None
+    fit = cv2.fitEllipseDirect(q[keep].astype(np.float32))
+    for _ in range(2):
+        (cx, cy), (da, db), _a = fit
+        if not (da > 1.0 and db > 1.0 and math.isfinite(cx) and math.isfinite(cy)):
+            return None
+        res = _ellipse_residuals(q, fit)
+        keep = np.abs(res) < max(1.0, 0.06 * 0.25 * (da + db))
+        if int(keep.sum()) < 8:
+            return None
+        fit = cv2.fitEllipseDirect(q[keep].astype(np.float32))
+    (cx, cy), (da, db), angle = fit
+    if not (da > 1.0 and db > 1.0 and math.isfinite(cx) and math.isfinite(cy)):
+        return None
+    res = _ellipse_residuals(q, fit)
+    keep = np.abs(res) < max(1.0, 0.06 * 0.25 * (da + db))
+    if int(keep.sum()) < 8:
+        return None
+    if cut and min(da, db) < 0.75 * max(da, db):
+        # Part of an arc bends an ellipse's five parameters: take the circle through it.
+        circle = _circle_fit(q[keep])
+        if circle is None:
+            return None
+        cx, cy, rad = circle
+        da = db = 2.0 * rad
+        angle = 0.0
+        res = np.hypot(q[:, 0] - cx, q[:, 1] - cy) - rad
+        keep = np.abs(res) < max(1.0, 0.12 * rad)
+        if int(keep.sum()) < 8:
+            return None
+    r = res[keep]
+    rms = math.sqrt(float(r @ r) / len(r))
+    return (float(cx), float(cy)), (float(da), float(db)), float(angle), rms, keep
+
+
+def _score_blob(
+    mask: np.ndarray,
+    contour: np.ndarray,
+    pm: dict[str, float],
+    est_area: float,
+    radius: float | None,
+    window: tuple[int, int, int, int],
+    image_wh: tuple[int, int],
+    params: DetectConfig,
+    hint: Hint | None,
+) -> tuple[Candidate | None, dict[str, float]]:
+    """Score one blob: size x shape x distance to the prediction, each factor a soft gate
+    (:func:`_logistic`, 0.5 at the configured gate), so no single measure rejects a view
+    whose other measures are textbook. Shape is measured on an ellipse fitted robustly to
+    the outline (so a cord's slit, a highlight's notch or a leg's chord do not count) and
+    on the hull. Returns (the candidate or None when no ellipse fits, the factors)."""
+    x, y, w, h = cv2.boundingRect(contour)
+    x0, y0, ww, wh = window
+    lo_x, lo_y = x0, y0  # the window's first column/row is the image edge or the ROI's
+    hi_x, hi_y = min(x0 + ww, image_wh[0]) - 1, min(y0 + wh, image_wh[1]) - 1
+    cut = x <= lo_x or y <= lo_y or x + w - 1 >= hi_x or y + h - 1 >= hi_y
+    pts = contour.reshape(-1, 2)
+    if cut:
+        xs, ys = pts[:, 0], pts[:, 1]
+        pts = pts[(xs > lo_x) & (ys > lo_y) & (xs < hi_x) & (ys < hi_y)]
+    factors: dict[str, float] = {"area_px": est_area}
+    hull_idx = cv2.convexHull(contour, returnPoints=False).reshape(-1)
+    seed = contour.reshape(-1, 2)[hull_idx]
+    if cut:
+        sx, sy = seed[:, 0], seed[:, 1]
+        seed = seed[(sx > lo_x) & (sy > lo_y) & (sx < hi_x) & (sy < hi_y)]
+    fit = _robust_ellipse(pts, seed, cut) if len(pts) >= 8 else None
+    if fit is None:
+        factors["shape"] = 0.0
+        return None, factors
+    (cx, cy), (da, db), angle, residual, keep = fit
+    inliers = float(keep.mean())
+    ang = np.arctan2(pts[keep, 1] - cy, pts[keep, 0] - cx)
+    arc = len(np.unique(((ang + math.pi) * (32 / (2 * math.pi))).astype(int) % 32)) / 32.0
+    axis = min(da, db) / max(da, db)
+    ell_area = 0.25 * math.pi * da * db
+    # Fill: the share of the fitted ellipse (inside the window) that the blob covers.
+    mx0, my0 = (
+        max(math.floor(cx - 0.5 * max(da, db)) - x0 - 1, 0),
+        max(math.floor(cy - 0.5 * max(da, db)) - y0 - 1, 0),
+    )
+    mx1 = min(math.ceil(cx + 0.5 * max(da, db)) - x0 + 2, mask.shape[1])
+    my1 = min(math.ceil(cy + 0.5 * max(da, db)) - y0 + 2, mask.shape[0])
+    fill = 0.0
+    if mx1 > mx0 and my1 > my0:
+        ell = np.zeros((my1 - my0, mx1 - mx0), np.uint8)
+        centre_fp = (round((cx - x0 - mx0) * 16), round((cy - y0 - my0) * 16))
+        axes_fp = (round(0.5 * da * 16), round(0.5 * db * 16))
+        cv2.ellipse(ell, centre_fp, axes_fp, angle, 0, 360, 255, -1, cv2.LINE_8, 4)
+        n_ell = cv2.countNonZero(ell)
+        if n_ell:
+            both = cv2.bitwise_and(ell, mask[my0:my1, mx0:mx1])
+            fill = cv2.countNonZero(both) / n_ell
+    hull = contour[hull_idx]
+    hull_area = cv2.contourArea(hull)
+    hull_perim = cv2.arcLength(hull, True)
+    circ = min(1.0, 4.0 * math.pi * hull_area / hull_perim**2) if hull_perim > 0 else 0.0
+    solidity = min(1.0, pm["m00"] / hull_area) if hull_area > 0 else 1.0
+    size_ratio = ell_area / (math.pi * radius * radius) if radius else 1.0
+    f_size = (
+        _logistic((math.log(params.size_gate) - abs(math.log(size_ratio))) / _W_SIZE)
+        if (radius and params.size_gate > 0)
+        else 1.0
+    )
+    f_circ = _logistic((circ - params.min_circularity) / _W_SHAPE)
+    f_fill = _logistic((fill - params.min_solidity) / _W_FILL)
+    f_axis = _logistic((axis - params.min_axis_ratio) / _W_SHAPE)
+    f_res = (
+        _logistic((params.max_ellipse_residual_px - residual) / _W_RESIDUAL_PX)
+        if params.max_ellipse_residual_px > 0
+        else 1.0
+    )
+    min_arc = _MIN_ARC_CUT if cut else _MIN_ARC  # the image edge may hide much of a load
+    f_fit = _logistic((inliers - _MIN_INLIERS) / _W_INLIERS) * _logistic((arc - min_arc) / _W_ARC)
+    f_dist = 1.0
+    if hint is not None and hint.predicted_px is not None and radius:
+        d = math.hypot(cx - hint.predicted_px[0], cy - hint.predicted_px[1]) / radius
+        f_dist = 0.5 + 0.5 * _logistic((4.0 - d) / 0.7)
+    score = f_size * f_circ * f_fill * f_axis * f_res * f_fit * f_dist
+    factors.update(
+        size=f_size,
+        circularity=f_circ,
+        fill=f_fill,
+        axis=f_axis,
+        residual=f_res,
+        fit=f_fit,
+        distance=f_dist,
+        score=score,
+        size_ratio_raw=size_ratio,
+        circularity_raw=circ,
+        fill_raw=fill,
+        axis_raw=axis,
+        residual_px_raw=residual,
+        inliers_raw=inliers,
+        arc_raw=arc,
+    )
+    centre = (cx, cy)
+    if not cut and fill >= _CLEAN_FILL and solidity >= _CLEAN_FILL:
+        m = _blob_moments(contour, x, y, w, h)
+        if m["m00"] > 0:
+            centre = (x + m["m10"] / m["m00"], y + m["m01"] / m["m00"])
+    if cut and not params.edge_fit:
+        m = _blob_moments(contour, x, y, w, h)
+        if m["m00"] > 0:
+            centre = (x + m["m10"] / m["m00"], y + m["m01"] / m["m00"])
+    area = pm["m00"] + 0.5 * len(contour)
+    cand = Candidate(centre, area, circ, solidity, score, axis, residual, cut, factors)
+    return cand, factors
+
+
 def _search(
     image_bgr: np.ndarray,
     mask: np.ndarray,
@@ -285,6 +475,7 @@ def _search(
     window: tuple[int, int, int, int],
     image_wh: tuple[int, int],
     merged_out: list[Merged] | None = None,
+    rejects: list[dict[str, float]] | None = None,
 ) -> tuple[list[Candidate], str]:
     """Steps 5-6 on one (opened) mask covering ``window`` (x, y, w, h) of the image: the
     candidates that pass every gate, and the reason of the best rejected blob when none does.
@@ -328,50 +519,27 @@ def _search(
             u, v = pm["m10"] / area, pm["m01"] / area
         else:
             u, v = float(c[0, 0, 0]), float(c[0, 0, 1])
-        x, y, w, h = cv2.boundingRect(c)
-        size_ratio = 1.0
         radius = None
         if sized and hint is not None:
             radius = hint.radius_at(u, v) if hint.radius_at is not None else hint.expected_radius_px
-            if radius:
-                size_ratio = est_area / (math.pi * radius * radius)
-                if size_ratio < 1.0 / params.size_gate:
-                    best_stage = max(best_stage, _STAGE["wrong_size"])
-                    continue
-        stage = "wrong_size" if size_ratio > params.size_gate > 0 else None
-        perimeter = cv2.arcLength(c, True)
-        circ = min(1.0, 4.0 * math.pi * est_area / perimeter**2) if perimeter > 0 else 0.0
-        hull_area = cv2.contourArea(cv2.convexHull(c))
-        solidity = min(1.0, area / hull_area) if hull_area > 0 else 1.0
-        axis = _axis_ratio(pm) if area > 0 else 0.0
-        centre, residual, cut = None, math.inf, False
-        if stage is None and (
-            circ < params.min_circularity
-            or solidity < params.min_solidity
-            or axis < params.min_axis_ratio
-        ):
-            stage = "bad_shape"
-        if stage is None:
-            centre, residual, cut = _ellipse_fit(c, (x, y, w, h), window, image_wh)
-            if params.max_ellipse_residual_px > 0 and residual > params.max_ellipse_residual_px:
-                stage = "bad_shape"
-        if stage is not None:
+        if radius and est_area < math.pi * radius * radius / (2.0 * params.size_gate):
+            best_stage = max(best_stage, _STAGE["wrong_size"])  # far too small to score
+            continue
+        cand, factors = _score_blob(mask, c, pm, est_area, radius, window, image_wh, params, hint)
+        if cand is None or cand.score < params.min_score:
+            weakest = min(FACTORS, key=lambda k: factors.get(k, 1.0))
+            stage = "wrong_size" if weakest == "size" else "bad_shape"
             best_stage = max(best_stage, _STAGE[stage])
-            if radius and size_ratio > 0.7 and params.merged_fit:
-                merged.append(((x, y, w, h), radius, circ, solidity))
+            if rejects is not None:
+                rejects.append(factors)
+            if radius and est_area > 0.7 * math.pi * radius * radius and params.merged_fit:
+                bx, by, bw, bh = cv2.boundingRect(c)
+                merged.append(((bx, by, bw, bh), radius, 0.0, 0.0))
             continue
-        m = _blob_moments(c, x, y, w, h)
-        pix_area = m["m00"]
-        if pix_area < params.min_area_px:
-            continue
-        if pix_area > max_area:
+        if cand.area_px > max_area:
             best_stage = max(best_stage, _STAGE["too_big"])
             continue
-        u, v = x + m["m10"] / pix_area, y + m["m01"] / pix_area
-        if cut and params.edge_fit and centre is not None:
-            u, v = centre
-        score = circ * solidity / ((1.0 + abs(math.log(size_ratio))) * (1.0 + min(residual, 10.0)))
-        out.append(Candidate((u, v), pix_area, circ, solidity, score, axis, residual, cut))
+        out.append(cand)
     if merged_out is not None:
         merged_out += [
             (bbox, radius, circ, sol, window, mask) for bbox, radius, circ, sol in merged
@@ -414,9 +582,7 @@ def _recover_merged(
 
 
 def _choose(cands: list[Candidate], hint: Hint | None) -> Candidate:
-    if hint is not None and hint.predicted_px is not None:
-        pu, pv = hint.predicted_px
-        return min(cands, key=lambda c: (c.pixel[0] - pu) ** 2 + (c.pixel[1] - pv) ** 2)
+    """The highest score (its distance factor already favours the prediction)."""
     return max(cands, key=lambda c: c.score)
 
 
@@ -493,6 +659,7 @@ def _search_boxes(
     params: DetectConfig,
     hint: Hint | None,
     boxes: list[tuple[int, int, int, int]],
+    rejects: list[dict[str, float]] | None = None,
 ) -> tuple[list[Candidate], str]:
     height, width = image_bgr.shape[:2]
     cands: list[Candidate] = []
@@ -500,7 +667,9 @@ def _search_boxes(
     stage = _STAGE["nothing"]
     for x, y, w, h in boxes:
         sub = open_mask(threshold(image_bgr[y : y + h, x : x + w], params), params)
-        found, reason = _search(image_bgr, sub, params, hint, (x, y, w, h), (width, height), merged)
+        found, reason = _search(
+            image_bgr, sub, params, hint, (x, y, w, h), (width, height), merged, rejects
+        )
         cands += found
         stage = max(stage, _STAGE[reason])
     if not cands:
@@ -522,32 +691,56 @@ def detect(
         return DetectResult(False, None, 0.0, "bad_image", detail=bad)
     height, width = image_bgr.shape[:2]
     roi_reason = None
+    rejects: list[dict[str, float]] = []
     if hint is not None and not return_mask:
         window = roi_window(hint, params, width, height)
         if window is not None:
             x, y, w, h = window
             sub = open_mask(threshold(image_bgr[y : y + h, x : x + w], params), params)
-            cands, roi_reason = _search(image_bgr, sub, params, hint, window, (width, height))
+            cands, roi_reason = _search(
+                image_bgr, sub, params, hint, window, (width, height), rejects=rejects
+            )
             if cands:
                 best = _choose(cands, hint)
-                return DetectResult(True, best.pixel, best.area_px, "ok", window, len(cands))
+                return DetectResult(
+                    True, best.pixel, best.area_px, "ok", window, len(cands), confidence=best.score
+                )
             if not hint.fallback:
-                return DetectResult(False, None, 0.0, "lost_in_roi", window, 0)
+                return DetectResult(
+                    False, None, 0.0, "lost_in_roi", window, 0, best_reject=_best(rejects)
+                )
     boxes = None if return_mask or not params.coarse else coarse_boxes(image_bgr, params)
     keep = None
     if boxes is not None:
-        cands, reason = _search_boxes(image_bgr, params, hint, boxes)
+        cands, reason = _search_boxes(image_bgr, params, hint, boxes, rejects)
     else:
         mask = open_mask(threshold(image_bgr, params), params)
         cands, reason = _search(
-            image_bgr, mask, params, hint, (0, 0, width, height), (width, height)
+            image_bgr, mask, params, hint, (0, 0, width, height), (width, height), rejects=rejects
         )
         keep = mask if return_mask else None
     fell_back = roi_reason is not None
     if not cands:
-        return DetectResult(False, None, 0.0, reason, None, 0, fell_back, keep)
+        return DetectResult(
+            False, None, 0.0, reason, None, 0, fell_back, keep, best_reject=_best(rejects)
+        )
     best = _choose(cands, hint)
-    return DetectResult(True, best.pixel, best.area_px, "ok", None, len(cands), fell_back, keep)
+    return DetectResult(
+        True,
+        best.pixel,
+        best.area_px,
+        "ok",
+        None,
+        len(cands),
+        fell_back,
+        keep,
+        confidence=best.score,
+    )
+
+
+def _best(rejects: list[dict[str, float]]) -> dict[str, float] | None:
+    """The rejected blob that came closest (highest score)."""
+    return max(rejects, key=lambda f: f.get("score", 0.0)) if rejects else None
 
 
 def detect_baseline(image_bgr: np.ndarray, params: DetectConfig) -> tuple[float, float] | None:

@@ -63,6 +63,7 @@ class _CamCache:
     k_inv: np.ndarray | None  # 3x3 (warpPerspective path)
     border_rays: np.ndarray  # (k, 3) rays along the image border
     pix_angle: float  # rad per pixel near the centre
+    half_tan: tuple[float, float]  # |x/z|, |y/z| a little beyond the image's widest ray
 
 
 _CACHE: dict[str, _CamCache] = {}
@@ -88,7 +89,10 @@ def camera_cache(cam_cfg: CameraConfig) -> _CamCache:
     r0 = model.ray_from_pixel1(w / 2.0, h / 2.0)
     r1 = model.ray_from_pixel1(w / 2.0 + 1.0, h / 2.0)
     pix_angle = math.acos(min(1.0, sum(a * b for a, b in zip(r0, r1))))
-    cc = _CamCache(model, rays, norm_pts, k_inv, border, pix_angle)
+    xz = np.abs(border[:, 0] / np.maximum(border[:, 2], 1e-6))
+    yz = np.abs(border[:, 1] / np.maximum(border[:, 2], 1e-6))
+    half_tan = (1.2 * float(xz.max()), 1.2 * float(yz.max()))
+    cc = _CamCache(model, rays, norm_pts, k_inv, border, pix_angle, half_tan)
     if len(_CACHE) > 8:
         _CACHE.clear()
     _CACHE[key] = cc
@@ -324,6 +328,8 @@ class _Solid:
     bgr: tuple[int, int, int]
     yaw_rad: float  # about NED down
     is_load: bool
+    gloss: float = 0.0  # specular strength (0 = matte)
+    shininess: float = 40.0  # Blinn-Phong exponent (bigger = smaller highlight)
 
 
 def _bbox(uv: np.ndarray, w: int, h: int, pad: int = 2) -> tuple[int, int, int, int] | None:
@@ -357,8 +363,8 @@ def _shade_solid(
     box: tuple[int, int, int, int],
     sun_cam: np.ndarray,
     ambient: float,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Coverage (0..1) and shading factor over ``box`` for one solid."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Coverage (0..1), shading factor and specular light (grey levels) over ``box``."""
     x0, y0, x1, y1 = box
     rays = cc.rays[y0:y1, x0:x1]
     c = s.centre_cam
@@ -394,16 +400,95 @@ def _shade_solid(
         normal = nb @ cam_from_box.T
     lam = np.maximum(normal @ sun_cam, 0.0)
     shade = ambient + (1.0 - ambient) * lam
-    return cov.astype(np.float32), shade.astype(np.float32)
+    spec = np.zeros_like(shade)
+    if s.gloss > 0:
+        # Blinn-Phong: the half vector between the sun and the viewer (points back up the
+        # ray); the highlight's colour is the light's (white), added on top.
+        half = sun_cam[None, None, :] - rays
+        half /= np.maximum(np.linalg.norm(half, axis=-1, keepdims=True), 1e-9)
+        ndh = np.maximum((normal * half).sum(axis=-1), 0.0)
+        spec = s.gloss * 255.0 * ndh**s.shininess * (lam > 0)
+    return cov.astype(np.float32), shade.astype(np.float32), spec.astype(np.float32)
 
 
-def _draw_cable(img: np.ndarray, cc: _CamCache, pose: _Pose, load: np.ndarray) -> None:
-    pts = np.array([0.15 * load, load])
-    uv, ok = cc.model.pixel_from_ray(pose.to_cam(pts))
-    if not ok.all():
+def _cylinder_outline(
+    cc: _CamCache, a_cam: np.ndarray, b_cam: np.ndarray, radius: float, n: int = 24
+) -> np.ndarray | None:
+    """Image outline of a thin cylinder (a cable, a leg) from ``a_cam`` to ``b_cam`` (camera
+    frame, m) of ``radius`` m, in perspective: along the axis, the points ``radius`` to
+    either side perpendicular to both the axis and the line of sight, projected through the
+    camera model (so its width is true at every depth and the lens distortion bends it).
+    The part nearer than 1 cm to the lens plane is clipped. None when nothing is in front."""
+    near = 0.01
+    za, zb = float(a_cam[2]), float(b_cam[2])
+    if za < near and zb < near:
+        return None
+    if za < near or zb < near:
+        frac = (near - za) / (zb - za)
+        clip = a_cam + frac * (b_cam - a_cam)
+        a_cam, b_cam = (clip, b_cam) if za < near else (a_cam, clip)
+    axis = b_cam - a_cam
+    pts = a_cam + np.linspace(0.0, 1.0, 4 * n)[:, None] * axis
+    # Keep the stretch near the field of view (the lens model is only valid there).
+    xn, yn = pts[:, 0] / pts[:, 2], pts[:, 1] / pts[:, 2]
+    view = (np.abs(xn) < cc.half_tan[0]) & (np.abs(yn) < cc.half_tan[1])
+    if not view.any():
+        return None
+    idx = np.flatnonzero(view)
+    lo, hi = max(int(idx[0]) - 1, 0), min(int(idx[-1]) + 1, len(pts) - 1)
+    pts = pts[lo] + np.linspace(0.0, 1.0, n)[:, None] * (pts[hi] - pts[lo])
+    axis = pts[-1] - pts[0]
+    side = np.cross(axis, pts)
+    norm = np.linalg.norm(side, axis=1, keepdims=True)
+    side = side / np.where(norm > 0, norm, 1.0) * radius
+    left, lok = cc.model.pixel_from_ray(pts + side)
+    right, rok = cc.model.pixel_from_ray(pts - side)
+    if not (lok.all() and rok.all()):
+        return None
+    return np.concatenate([left, right[::-1]])
+
+
+def _draw_cylinder(
+    img: np.ndarray,
+    cc: _CamCache,
+    a_cam: np.ndarray,
+    b_cam: np.ndarray,
+    radius: float,
+    bgr: tuple[float, float, float],
+    coverage: np.ndarray | None = None,
+) -> None:
+    """Fill a cylinder's outline (anti-aliased); also into ``coverage`` (uint8) if given."""
+    outline = _cylinder_outline(cc, a_cam, b_cam, radius)
+    if outline is None:
         return
-    p = np.round(np.clip(uv, -1e5, 1e5) * _SCALE).astype(np.int32)
-    cv2.line(img, tuple(p[0]), tuple(p[1]), (40, 40, 40), 1, cv2.LINE_AA, SHIFT)
+    colour = tuple(float(min(255.0, max(0.0, c))) for c in bgr)
+    _fill(img, outline, colour)
+    if coverage is not None:
+        _fill(coverage, outline, 255)
+
+
+def _cable_ends(pose: _Pose, load: np.ndarray, load_size: float) -> tuple[np.ndarray, np.ndarray]:
+    """The cable in the camera frame: from the attachment point (NED origin) to the top of
+    the load (its surface point on the line to the attachment point)."""
+    dist = float(np.linalg.norm(load))
+    top = load * (1.0 - 0.5 * load_size / dist) if dist > load_size else load
+    return pose.to_cam(np.zeros(3)), pose.to_cam(top)
+
+
+def _leg_segments(scene: Scene) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Landing-gear legs, body FRD relative to the attachment point: two skids' struts
+    hanging ``leg_length_m`` below the frame, ``leg_spread_m`` apart across, at +-0.09 m
+    fore and aft; rotated to NED by the attitude."""
+    if scene.leg_length_m <= 0:
+        return []
+    nb = np.array(m3_ned_from_body(scene.attitude.roll, scene.attitude.pitch, scene.attitude.yaw))
+    out = []
+    for x in (0.09, -0.09):
+        for y in (0.5 * scene.leg_spread_m, -0.5 * scene.leg_spread_m):
+            top = np.array([x, 0.6 * y, -0.02])
+            foot = np.array([x, y, scene.leg_length_m])
+            out.append((nb @ top, nb @ foot))
+    return out
 
 
 # ------------------------------------------------------------------------- render
@@ -445,6 +530,94 @@ def _add_noise(img: np.ndarray, sigma: float, seed: int) -> np.ndarray:
     return np.asarray(cv2.addWeighted(img, 1.0, view, sigma / _NOISE_UNIT, 0.0, dtype=cv2.CV_8U))
 
 
+_VIGNETTE: dict[tuple[int, int, float], np.ndarray] = {}
+
+
+def _vignette(w: int, h: int, strength: float) -> np.ndarray:
+    """Relative illumination (h, w, 1): 1 - strength x (r / r_corner)^2."""
+    key = (w, h, round(strength, 3))
+    v = _VIGNETTE.get(key)
+    if v is None:
+        yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+        r2 = ((xx - 0.5 * (w - 1)) ** 2 + (yy - 0.5 * (h - 1)) ** 2) / (0.25 * (w * w + h * h))
+        v = (1.0 - strength * r2)[..., None].astype(np.float32)
+        if len(_VIGNETTE) > 8:
+            _VIGNETTE.clear()
+        _VIGNETTE[key] = v
+    return v
+
+
+def blur_from_rate(
+    rate_cam_rad_s: tuple[float, float, float], exposure_s: float, focal_px: float
+) -> tuple[float, float]:
+    """Motion blur (length px, angle rad in the image) of the camera turning at
+    ``rate_cam_rad_s`` (about camera x, y, z) during ``exposure_s``: near the image centre a
+    turn about camera y sweeps the scene along -x, a turn about x along +y."""
+    du = -rate_cam_rad_s[1] * exposure_s * focal_px
+    dv = rate_cam_rad_s[0] * exposure_s * focal_px
+    return math.hypot(du, dv), math.atan2(dv, du)
+
+
+def _imaging(img: np.ndarray, scene: Scene, cc: _CamCache) -> np.ndarray:
+    """What the lens and the sensor do: vignetting, white balance, exposure, motion blur."""
+    h, w = img.shape[:2]
+    gains = np.array(scene.wb_gain_bgr, np.float32) * scene.exposure_gain
+    if scene.vignette > 0 or (gains != 1.0).any():
+        f = img.astype(np.float32) * gains[None, None, :]
+        if scene.vignette > 0:
+            f *= _vignette(w, h, scene.vignette)
+        img = np.clip(f + 0.5, 0, 255).astype(np.uint8)
+    length, angle = scene.blur_px, scene.blur_angle_rad
+    if scene.rate_cam_rad_s is not None:
+        length, angle = blur_from_rate(
+            scene.rate_cam_rad_s, scene.exposure_s, 1.0 / max(cc.pix_angle, 1e-9)
+        )
+    if length >= 1.5:
+        img = cv2.filter2D(img, -1, _motion_kernel(length, angle))
+    return img
+
+
+def sensor(img: np.ndarray, scene: Scene, cc: _CamCache) -> np.ndarray:
+    """The camera after the optics, shared by both renderers: vignetting, white balance,
+    exposure, motion blur, sensor noise, the JPEG round trip."""
+    img = _imaging(img, scene, cc)
+    if scene.noise_sigma > 0:
+        img = _add_noise(img, scene.noise_sigma, scene.noise_seed)
+    if scene.jpeg_quality is not None:
+        ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, scene.jpeg_quality])
+        if not ok:
+            raise RuntimeError("JPEG encoding failed")
+        decoded = cv2.imdecode(buf, cv2.IMREAD_COLOR)
+        if decoded is None:
+            raise RuntimeError("JPEG decoding failed")
+        img = np.asarray(decoded)
+    return img
+
+
+def load_silhouette_area_px(
+    cc: _CamCache, centre_cam: np.ndarray, diameter_m: float, *, clip: bool = False
+) -> tuple[float, float]:
+    """Area (px) of a spherical load's whole projected silhouette, and of its part inside
+    the image (``clip``; else the same); (0, 0) when part of it is behind the camera."""
+    rays = silhouette_rays(tuple(centre_cam), 0.5 * diameter_m, 64)  # type: ignore[arg-type]
+    if rays is None:
+        return 0.0, 0.0
+    uv, ok = cc.model.pixel_from_ray(np.array(rays))
+    if not ok.all():
+        return 0.0, 0.0
+    poly = uv.astype(np.float32)
+    area = float(cv2.contourArea(poly))
+    if not clip:
+        return area, area
+    w, h = cc.model.image_size
+    frame = np.array(
+        [[-0.5, -0.5], [w - 0.5, -0.5], [w - 0.5, h - 0.5], [-0.5, h - 0.5]], np.float32
+    )
+    hull = cv2.convexHull(poly)
+    inside, _ = cv2.intersectConvexConvex(hull, frame)
+    return area, float(inside)
+
+
 def render(scene: Scene, cfg: Config) -> tuple[np.ndarray, dict[str, Any]]:
     """Render ``scene`` through ``cfg``'s camera and mount; returns the BGR uint8 image and
     the truth ``{"pixel", "load_ned_m", "swing_rad", "visible", "visible_fraction"}``."""
@@ -465,16 +638,23 @@ def render(scene: Scene, cfg: Config) -> tuple[np.ndarray, dict[str, Any]]:
     load_size = scene.load_diameter_m or cfg.load.diameter_m
 
     img = _ground(cc, pose, scene.ground_seed)
+    if scene.ground_gain != 1.0:
+        img = cv2.convertScaleAbs(img, alpha=scene.ground_gain)
     if scene.patches:
         _draw_patches(img, cc, pose, scene.patches)
     if scene.shadows and scene.ambient < 1.0:
         _draw_shadows(img, cc, pose, _shadow_polys(scene, pose, load_size), scene.ambient)
-    if scene.cable:
-        _draw_cable(img, cc, pose, load)
 
     solids = [
         _Solid(
-            pose.to_cam(load), load_size, scene.load_shape, scene.load_bgr, scene.load_yaw_rad, True
+            pose.to_cam(load),
+            load_size,
+            scene.load_shape,
+            scene.load_bgr,
+            scene.load_yaw_rad,
+            True,
+            scene.load_gloss,
+            scene.load_shininess,
         )
     ]
     for ob in scene.objects:
@@ -495,10 +675,10 @@ def render(scene: Scene, cfg: Config) -> tuple[np.ndarray, dict[str, Any]]:
         box = _bbox(outline, w, h) if all_front else (0, 0, w, h)
         if box is None:
             continue
-        cov, shade = _shade_solid(cc, pose, s, box, sun_cam, scene.ambient)
+        cov, shade, spec = _shade_solid(cc, pose, s, box, sun_cam, scene.ambient)
         x0, y0, x1, y1 = box
         sub = img[y0:y1, x0:x1].astype(np.float32)
-        colour = np.array(s.bgr, np.float32)[None, None, :] * shade[..., None]
+        colour = np.array(s.bgr, np.float32)[None, None, :] * shade[..., None] + spec[..., None]
         sub += cov[..., None] * (colour - sub)
         img[y0:y1, x0:x1] = np.clip(sub + 0.5, 0, 255).astype(np.uint8)
         if s.is_load:
@@ -512,20 +692,25 @@ def render(scene: Scene, cfg: Config) -> tuple[np.ndarray, dict[str, Any]]:
                 ]
                 lv *= 1.0 - cov[iy0 - y0 : iy1 - y0, ix0 - x0 : ix1 - x0]
 
-    if scene.exposure_gain != 1.0:
-        img = cv2.convertScaleAbs(img, alpha=scene.exposure_gain)
-    if scene.blur_px >= 1.5:
-        img = cv2.filter2D(img, -1, _motion_kernel(scene.blur_px, scene.blur_angle_rad))
-    if scene.noise_sigma > 0:
-        img = _add_noise(img, scene.noise_sigma, scene.noise_seed)
-    if scene.jpeg_quality is not None:
-        ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, scene.jpeg_quality])
-        if not ok:
-            raise RuntimeError("JPEG encoding failed")
-        decoded = cv2.imdecode(buf, cv2.IMREAD_COLOR)
-        if decoded is None:
-            raise RuntimeError("JPEG decoding failed")
-        img = np.asarray(decoded)
+    # The cable lies between the camera and the load (the attachment point is above it):
+    # drawn over the load. The legs are nearer still and hide part of the load.
+    if scene.cable:
+        a_cam, b_cam = _cable_ends(pose, load, load_size)
+        rgb = scene.cable_rgb or tuple(cfg.load.cable_rgb)
+        lit = scene.ambient + (1.0 - scene.ambient) * 0.8
+        bgr = (rgb[2] * lit, rgb[1] * lit, rgb[0] * lit)
+        diameter = scene.cable_diameter_m or cfg.load.cable_diameter_m
+        _draw_cylinder(img, cc, a_cam, b_cam, 0.5 * diameter, bgr)
+    legs = _leg_segments(scene)
+    if legs:
+        hidden = np.zeros((h, w), np.uint8)
+        for top, foot in legs:
+            leg = (float(scene.leg_bgr[0]), float(scene.leg_bgr[1]), float(scene.leg_bgr[2]))
+            _draw_cylinder(img, cc, pose.to_cam(top), pose.to_cam(foot), 0.008, leg, hidden)
+        if load_vis is not None and load_box is not None:
+            lx0, ly0, lx1, ly1 = load_box
+            load_vis *= 1.0 - hidden[ly0:ly1, lx0:lx1].astype(np.float32) / 255.0
+    img = sensor(img, scene, cc)
 
     px = pixel_from_load(scene.load_ned_m, model, cfg, att, g)
     vis_sum = float(load_vis.sum()) if load_vis is not None else 0.0
@@ -543,4 +728,4 @@ def render(scene: Scene, cfg: Config) -> tuple[np.ndarray, dict[str, Any]]:
     return img, truth
 
 
-__all__ = ["SKY_BGR", "camera_cache", "render"]
+__all__ = ["SKY_BGR", "camera_cache", "load_silhouette_area_px", "render", "sensor"]

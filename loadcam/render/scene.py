@@ -77,6 +77,14 @@ class Scene:
     scales the whole image. Imaging: Gaussian ``noise_sigma`` (grey levels), motion blur of
     ``blur_px`` pixels along ``blur_angle_rad`` (image x towards image y), JPEG round trip at
     ``jpeg_quality`` (None = none).
+
+    Realism (issue 10): the ``cable`` from the attachment point to the top of the load with
+    its true width and colour (``cable_rgb``/``cable_diameter_m``, else the config's);
+    ``load_gloss``/``load_shininess``: Blinn-Phong specular highlight on the load;
+    ``leg_length_m`` > 0: body-fixed landing-gear legs (``leg_bgr``) that hide the load at
+    large swing; ``vignette`` (corner fall-off), ``wb_gain_bgr`` (white-balance cast);
+    ``rate_cam_rad_s`` (camera angular rate, replaces ``blur_px``) blurs over
+    ``exposure_s``. Lens distortion comes from the camera config (``dist_coeffs``).
     """
 
     attitude: Attitude = field(default_factory=Attitude)
@@ -102,6 +110,18 @@ class Scene:
     load_diameter_m: float | None = None
     load_yaw_rad: float = 0.0
     cable: bool = False
+    cable_rgb: tuple[int, int, int] | None = None  # None: load.cable_rgb (R, G, B)
+    cable_diameter_m: float | None = None  # None: load.cable_diameter_m
+    load_gloss: float = 0.0
+    load_shininess: float = 40.0
+    leg_length_m: float = 0.0  # 0: no landing gear in view
+    leg_spread_m: float = 0.30
+    leg_bgr: BGR = (150, 150, 150)
+    vignette: float = 0.0
+    wb_gain_bgr: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    rate_cam_rad_s: tuple[float, float, float] | None = None
+    exposure_s: float = 0.01
+    ground_gain: float = 1.0  # the ground's albedo relative to its texture (a dark ground < 1)
 
     def __post_init__(self) -> None:
         vals = [*self.load_ned_m, self.height_above_ground_m, self.exposure_gain, self.ambient]
@@ -129,6 +149,20 @@ class Scene:
         if self.load_shape not in OBJECT_SHAPES:
             raise ValueError(f"load_shape must be one of {OBJECT_SHAPES}, got {self.load_shape!r}")
         _check_bgr("load_bgr", self.load_bgr)
+        _check_bgr("leg_bgr", self.leg_bgr)
+        if not (0.0 <= self.load_gloss <= 4.0 and self.load_shininess >= 1.0):
+            raise ValueError(
+                f"load_gloss must be in 0..4 and load_shininess >= 1, got "
+                f"{self.load_gloss}, {self.load_shininess}"
+            )
+        if not 0.0 <= self.vignette < 1.0:
+            raise ValueError(f"vignette must be in [0, 1), got {self.vignette}")
+        if not 0.0 < self.ground_gain <= 2.0:
+            raise ValueError(f"ground_gain must be in (0, 2], got {self.ground_gain}")
+        if not all(0.0 < g <= 4.0 for g in self.wb_gain_bgr):
+            raise ValueError(f"wb_gain_bgr must be three gains in (0, 4], got {self.wb_gain_bgr}")
+        if self.cable_diameter_m is not None and not 0 < self.cable_diameter_m < 0.1:
+            raise ValueError(f"cable_diameter_m must be in (0, 0.1), got {self.cable_diameter_m}")
 
     def sun_dir_ned(self) -> tuple[float, float, float]:
         """Unit vector from the ground towards the sun, NED."""

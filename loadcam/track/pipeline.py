@@ -281,6 +281,7 @@ class Tracker:
             valid=valid,
             pixel=None if pixel is None else (pixel[0], pixel[1]),
             area_px=result.area_px,
+            confidence=round(result.confidence, 4) if valid else 0.0,
             load_ned_m=None if load is None else (load[0], load[1], load[2]),
             swing_rad=None if swing is None else (swing[0], swing[1]),
             latency_ms=latency_ms,

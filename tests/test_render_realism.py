@@ -1,0 +1,111 @@
+"""loadcam's renderer, issue 10's realism: the cable from the real attachment point with
+its true width and colour, specular highlights, body-fixed legs that hide the load (and
+count in the truth), vignetting, white balance, motion blur from the angular rate, and
+OpenCV lens distortion end to end (render -> track -> truth)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from loadcam.config import Config
+from loadcam.render import Scene, render
+from loadcam.render.renderer import blur_from_rate
+from loadcam.track.pipeline import Tracker
+from loadcam.types import Frame
+
+BESIDE = [0.0, 0.05, -0.02]  # the camera 5 cm to the right of the attachment point
+
+
+def config(**camera: object) -> Config:
+    cfg = Config()
+    mount = dataclasses.replace(cfg.mount, camera_from_attachment_m=BESIDE)
+    cam = dataclasses.replace(cfg.camera, **camera) if camera else cfg.camera
+    return dataclasses.replace(cfg, mount=mount, camera=cam)
+
+
+def unit(v: tuple[float, float, float]) -> tuple[float, float, float]:
+    n = math.sqrt(sum(x * x for x in v))
+    return (v[0] / n, v[1] / n, v[2] / n)
+
+
+def test_the_cable_has_its_true_width_and_colour() -> None:
+    cfg = config()
+    base = Scene(load_ned_m=(0.0, 0.0, 1.0), shadows=False, ambient=1.0)
+    plain, _ = render(base, cfg)
+    img, _ = render(dataclasses.replace(base, cable=True, cable_rgb=(250, 10, 10)), cfg)
+    red = (img[..., 2].astype(int) - img[..., 1].astype(int)) > 150
+    assert red.any(), "no cable drawn"
+    # The camera is 5 cm right of the attachment point, so the cable runs along image -x
+    # (body y = camera x) from the left edge to the load; at column u its distance from the
+    # camera is known, and its width there must be f * d / z.
+    fx = cfg.camera.camera_matrix[0][0]
+    cx = cfg.camera.camera_matrix[0][2]
+    for u in (60, 150, 240):
+        x_n = (u - cx) / fx  # normalised image x of that column
+        # the cable is the line from (-0.05, 0, 0.02) to (-0.05 + 0, 0, 0.97) in camera x,y,z
+        # (the load straight down), so x = -0.05 at every depth: z = -0.05 / x_n
+        z = -0.05 / x_n
+        if not 0.02 < z < 0.95:
+            continue
+        width = red[:, u].sum()
+        expected = fx * cfg.load.cable_diameter_m / z
+        assert width == pytest.approx(expected, abs=2.0), (u, width, expected)
+    assert not (((plain[..., 2].astype(int) - plain[..., 1].astype(int)) > 150).any())
+
+
+def test_a_glossy_load_shows_a_highlight_a_matte_one_does_not() -> None:
+    cfg = config()
+    s = Scene(load_ned_m=unit((0.1, 0.05, 1.0)), sun_elevation_deg=75.0)
+    matte, t = render(s, cfg)
+    glossy, _ = render(dataclasses.replace(s, load_gloss=1.0, load_shininess=30.0), cfg)
+    u, v = (round(c) for c in t["pixel"])
+    r = 12
+    assert matte[v - r : v + r, u - r : u + r].max() < 80
+    assert glossy[v - r : v + r, u - r : u + r].max() > 200
+
+
+def test_legs_hide_the_load_and_the_truth_says_so() -> None:
+    cfg = config()
+    s = Scene(load_ned_m=unit((0.3, 0.4, 0.87)), leg_length_m=0.25, leg_spread_m=0.3)
+    _, free = render(dataclasses.replace(s, leg_length_m=0.0), cfg)
+    _, hidden = render(s, cfg)
+    assert free["visible_fraction"] == pytest.approx(1.0, abs=1e-3)
+    assert 0.3 < hidden["visible_fraction"] < 0.9
+
+
+def test_vignetting_white_balance_and_rate_blur() -> None:
+    cfg = config()
+    s = Scene(shadows=False, ambient=1.0)
+    flat, _ = render(s, cfg)
+    dark, _ = render(dataclasses.replace(s, vignette=0.4), cfg)
+    ratio = dark[:20, :20].mean() / flat[:20, :20].mean()
+    assert 0.55 < ratio < 0.75  # 1 - 0.4 x (r / r_corner)^2 near the corner
+    assert dark[230:250, 310:330].mean() == pytest.approx(flat[230:250, 310:330].mean(), abs=1.5)
+    cast, _ = render(dataclasses.replace(s, wb_gain_bgr=(1.3, 1.0, 0.8)), cfg)
+    assert cast[..., 0].mean() > 1.2 * flat[..., 0].mean()
+    assert cast[..., 2].mean() < 0.85 * flat[..., 2].mean()
+    length, angle = blur_from_rate((0.0, 2.0, 0.0), 0.01, 554.0)  # turning about camera y
+    assert length == pytest.approx(11.08) and abs(math.cos(angle)) == pytest.approx(1.0)
+    blurred, _ = render(dataclasses.replace(s, rate_cam_rad_s=(0.0, 2.0, 0.0)), cfg)
+    gx = np.abs(np.diff(blurred.astype(float), axis=1)).mean()
+    assert gx < 0.7 * np.abs(np.diff(flat.astype(float), axis=1)).mean()
+
+
+@pytest.mark.parametrize("k1", [-0.3, 0.15])
+def test_lens_distortion_end_to_end(k1: float) -> None:
+    """A wide lens (k1 -0.3): the load rendered through OpenCV's model is tracked back to
+    the truth by the tracker's own (distorted) camera model."""
+    cfg = config(dist_coeffs=[k1, 0.08 if k1 < 0 else 0.0, 0.0, 0.0, 0.0])
+    errors = []
+    for load in [(0.3, 0.4, 0.866), (-0.25, 0.2, 0.95), (0.1, -0.4, 0.91), (0.05, 0.0, 1.0)]:
+        s = Scene(load_ned_m=unit(load), cable=True, noise_sigma=2.0)
+        img, truth = render(s, cfg)
+        assert truth["visible_fraction"] > 0.999
+        msg = Tracker(cfg).process(Frame(img, 0, 0, attitude=s.attitude))
+        assert msg.valid, msg.reason
+        errors.append(math.hypot(*(a - b for a, b in zip(msg.pixel, truth["pixel"]))))
+    assert max(errors) < 0.6, errors

@@ -37,9 +37,7 @@ def test_both_renderers_agree_on_where_the_load_is() -> None:
         for img in (ours, theirs):
             msg = Tracker(cfg).process(Frame(img, 0, 0, attitude=s.attitude))
             assert msg.valid, msg.reason
-            err = math.hypot(
-                msg.pixel[0] - t_ours["pixel"][0], msg.pixel[1] - t_ours["pixel"][1]
-            )
+            err = math.hypot(msg.pixel[0] - t_ours["pixel"][0], msg.pixel[1] - t_ours["pixel"][1])
             assert err < 0.5
 
 

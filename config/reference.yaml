@@ -166,3 +166,12 @@ security:
   ground_listen: "tls/0.0.0.0:7448"  # the gateway's TLS endpoint for the ground laptop
   ground_user: "ground"  # user name the ground laptop authenticates with
   mtls: true  # require the ground laptop's client certificate (mutual TLS)
+estimate:
+  model: ""  # swing model file from `loadcam train` (echo state network); '' = none
+  max_error_rad: 0.1  # [0.0..1.0] a camera-free swing estimate is used only below this predicted error
+  physics: true  # use the physics predictor (pendulum on measured acceleration)
+  physics_error_rate_rad_s: 0.0  # [0.0..10.0] predictor's error growth; 0 = the model file's, else 0.05
+  online: true  # refine the network's readout in flight while vision is valid
+  forget_s: 300.0  # [1.0..1000000.0] on-line refinement forgetting time
+  accel_filter_s: 0.0  # [0.0..1.0] low-pass on the acceleration from pose velocities; 0 = none
+  extrapolation_margin: 0.25  # [0.0..10.0] inputs beyond the training range by this share: network unused

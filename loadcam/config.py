@@ -7,7 +7,7 @@ Unknown keys and out-of-range values raise :class:`ConfigError`, which names the
 value and what is allowed.
 
 Sections (DESIGN.md §5): ``vehicle``, ``camera``, ``mount``, ``load``, ``detect``,
-``control``, plus ``capture``, ``bus``, ``fc`` and ``blackbox`` beside them.
+``control``, plus ``capture``, ``bus``, ``fc``, ``blackbox`` and ``estimate`` beside them.
 """
 
 from __future__ import annotations
@@ -470,6 +470,31 @@ class SecurityConfig:
 
 
 @dataclass(frozen=True)
+class EstimateConfig:
+    model: str = key(
+        "", doc="swing model file from `loadcam train` (echo state network); '' = none"
+    )
+    max_error_rad: float = key(
+        0.1,
+        lo=0.0,
+        hi=1.0,
+        doc="a camera-free swing estimate is used only below this predicted error",
+    )
+    physics: bool = key(True, doc="use the physics predictor (pendulum on measured acceleration)")
+    physics_error_rate_rad_s: float = key(
+        0.0, lo=0.0, hi=10.0, doc="predictor's error growth; 0 = the model file's, else 0.05"
+    )
+    online: bool = key(True, doc="refine the network's readout in flight while vision is valid")
+    forget_s: float = key(300.0, lo=1.0, hi=1e6, doc="on-line refinement forgetting time")
+    accel_filter_s: float = key(
+        0.0, lo=0.0, hi=1.0, doc="low-pass on the acceleration from pose velocities; 0 = none"
+    )
+    extrapolation_margin: float = key(
+        0.25, lo=0.0, hi=10.0, doc="inputs beyond the training range by this share: network unused"
+    )
+
+
+@dataclass(frozen=True)
 class Config:
     vehicle: VehicleConfig = key(factory=VehicleConfig)
     camera: CameraConfig = key(factory=CameraConfig)
@@ -483,6 +508,7 @@ class Config:
     blackbox: BlackboxConfig = key(factory=BlackboxConfig)
     sim: SimConfig = key(factory=SimConfig)
     security: SecurityConfig = key(factory=SecurityConfig)
+    estimate: EstimateConfig = key(factory=EstimateConfig)
 
 
 # --------------------------------------------------------------------------- loading

@@ -150,6 +150,7 @@ class ControlState(Message, frozen=True, kw_only=True, omit_defaults=False):
     flags: list[str] | None = None
     swing: dict[str, Any] | None = None
     swing_offset_m: Vec2 | None = None  # [n, e] the swing damping moves the setpoint by
+    swing_source: str | None = None  # vision | model | none (loadcam.estimate.fallback)
     events: list[dict[str, Any]] | None = None
     last_event: str | None = None
     pose_ned_m: Vec3 | None = None

@@ -27,8 +27,12 @@ CIRCLE = TrajectorySpec("circle", HERE, size_m=1.0, period_s=6.0)
 class Harness:
     """Runs controller_step at 100 Hz on a synthetic clock."""
 
-    def __init__(self, **control):
-        self.cfg = StepConfig.from_config(from_dict(Config, {"control": control}))
+    def __init__(self, estimate=None, **control):
+        # the vision path alone unless ``estimate`` says otherwise (no camera-free fallback)
+        estimate = {"physics": False} if estimate is None else estimate
+        self.cfg = StepConfig.from_config(
+            from_dict(Config, {"control": control, "estimate": estimate})
+        )
         self.st = initial_state(self.cfg)
         self.t = 10_000_000_000
         self.pos = HERE
@@ -294,7 +298,14 @@ def test_a_dead_tracker_drops_the_swing_term_within_3_frame_periods(fps):
     load_stream_stale; the position hold, mode and arm state stay; a restarted tracker is
     used again with no manual step."""
     cfg = StepConfig.from_config(
-        from_dict(Config, {"camera": {"fps": fps}, "control": {"swing_bridge_s": 0.3}})
+        from_dict(
+            Config,
+            {
+                "camera": {"fps": fps},
+                "control": {"swing_bridge_s": 0.3},
+                "estimate": {"physics": False},  # the vision path alone
+            },
+        )
     )
     h = Harness(swing_bridge_s=0.3)
     h.cfg = cfg

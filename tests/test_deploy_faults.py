@@ -124,6 +124,10 @@ def flight(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Flight]:
                 "control": {"manual_source": "bus", "pose_timeout_s": 1.0},
                 "blackbox": {"dir": str(tmp / "bb"), "flush_s": 0.1},
                 "fc": {"timeout_s": 0.3},
+                # the vision path alone: no camera-free fallback (loadcam.estimate), so a
+                # dead tracker turns the swing term off at once (tests/test_estimate_*.py
+                # cover the fallback)
+                "estimate": {"physics": False},
             }
         )
     )

@@ -1,8 +1,10 @@
 """The controller's black box: one CSV row per loop, readable after a crash.
 
 Format: a header row, then one row per control step with the columns of :data:`COLUMNS`
-(monotonic time ns, mode, armed, pose, attitude, the last load vector, the swing estimate,
-the effective setpoint, the RC sent, flags and mode-change events). Numbers are plain
+(monotonic time ns, mode, armed, pose with its velocity and stamp, attitude, the last load
+vector, the swing estimate and its source — ``vision``, ``model`` (with which camera-free
+estimator and its predicted error, :mod:`loadcam.estimate`) or ``none`` —, the effective
+setpoint, the RC sent, flags and mode-change events). Numbers are plain
 decimal, missing values empty, flags and events ``|``-separated.
 
 Crash safety: every row goes to the file in one ``write`` of a whole line, and the file is
@@ -39,6 +41,10 @@ COLUMNS: tuple[str, ...] = (
     "pos_e",
     "pos_d",
     "yaw_rad",
+    "vel_n",
+    "vel_e",
+    "vel_d",
+    "pose_t_ns",
     "roll_rad",
     "pitch_rad",
     "att_yaw_rad",
@@ -50,6 +56,15 @@ COLUMNS: tuple[str, ...] = (
     "swing_rate_n",
     "swing_rate_e",
     "swing_age_s",
+    "swing_source",
+    "swing_model",
+    "swing_error_rad",
+    "phys_n_rad",
+    "phys_e_rad",
+    "phys_error_rad",
+    "esn_n_rad",
+    "esn_e_rad",
+    "esn_error_rad",
     "sp_n",
     "sp_e",
     "sp_d",
@@ -105,6 +120,9 @@ def make_row(
     }
     if pose is not None:
         row.update(pos_n=pose.pos[0], pos_e=pose.pos[1], pos_d=pose.pos[2], yaw_rad=pose.yaw)
+        row["pose_t_ns"] = pose.t_ns if pose.t_ns is not None else pose.rx_ns
+        if pose.vel is not None:
+            row.update(vel_n=pose.vel[0], vel_e=pose.vel[1], vel_d=pose.vel[2])
     if attitude is not None:
         row.update(roll_rad=attitude.roll, pitch_rad=attitude.pitch, att_yaw_rad=attitude.yaw)
     if load_ned is not None:
@@ -119,6 +137,15 @@ def make_row(
         )
     if sp is not None:
         row.update(sp_n=sp[0], sp_e=sp[1], sp_d=sp[2])
+    row["swing_source"] = out.swing_source
+    choice = out.swing_choice
+    if choice is not None:
+        if choice.source == "model":
+            row.update(swing_model=choice.model, swing_error_rad=choice.predicted_error_rad)
+        if choice.physics is not None:
+            row.update(zip(("phys_n_rad", "phys_e_rad", "phys_error_rad"), choice.physics))
+        if choice.esn is not None:
+            row.update(zip(("esn_n_rad", "esn_e_rad", "esn_error_rad"), choice.esn))
     return row
 
 

@@ -381,6 +381,7 @@ class ControlProcess:
                 flags=list(out.flags),
                 swing=swing,
                 swing_offset_m=out.swing_offset,
+                swing_source=out.swing_source,
                 events=events,
                 last_event=self.last_event,
                 pose_ned_m=self.state.pose.pos if self.state.pose else None,
@@ -445,6 +446,8 @@ class ControlProcess:
             f"mode {self.state.mode} (disarmed)"
             + (f", black box {self.blackbox.path}" if self.blackbox else "")
         )
+        if self.step_cfg.estimate is not None:
+            self.say(self.step_cfg.estimate.describe())
         watchdog.ready(f"loadcam control {self.cfg.vehicle.id}: {c.rate_hz:g} Hz, FC {self.fc_url}")
         try:
             while not self._stop and (end is None or now_ns() < end):

@@ -2,8 +2,10 @@
 
 Per flight mode: time spent, swing RMS and peak (degrees, the magnitude of the controller's
 swing estimate), and tracking RMS (m, the distance between the pose and the effective
-setpoint). ``--plot`` draws position and setpoint, swing, and RC over time, shaded by mode.
-Several files (a rotated log) are read in order as one flight.
+setpoint). Where the swing estimate came from (``swing_source``: vision, model — with
+which camera-free estimator — or none, :mod:`loadcam.estimate`): time per source and every
+change. ``--plot`` draws position and setpoint, swing (the model's stretches marked), and
+RC over time, shaded by mode. Several files (a rotated log) are read in order as one flight.
 """
 
 from __future__ import annotations
@@ -75,6 +77,44 @@ def summarise(rows: list[dict[str, str]]) -> dict[str, ModeSummary]:
     return out
 
 
+@dataclass
+class SourceSummary:
+    """Time per swing source (``model:physics``, ``model:esn`` for the model) and changes."""
+
+    time_s: dict[str, float] = field(default_factory=dict)
+    changes: list[tuple[int, str, str]] = field(default_factory=list)  # (t_ns, old, new)
+
+
+def _source(row: dict[str, str]) -> str:
+    src = row.get("swing_source", "")
+    if src == "model" and row.get("swing_model"):
+        return f"model:{row['swing_model']}"
+    return src
+
+
+def swing_sources(rows: list[dict[str, str]]) -> SourceSummary | None:
+    """Where the swing estimate came from, or None for a log without ``swing_source``."""
+    if not rows or "swing_source" not in rows[0]:
+        return None
+    out = SourceSummary()
+    prev_t: float | None = None
+    prev = ""
+    for row in rows:
+        src = _source(row) or "?"
+        t = number(row, "t_ns") / 1e9
+        if prev_t is not None and 0 <= t - prev_t <= MAX_GAP_S:
+            out.time_s[prev] = out.time_s.get(prev, 0.0) + t - prev_t
+        if prev and src != prev:
+            out.changes.append((int(number(row, "t_ns")), prev, src))
+        out.time_s.setdefault(src, 0.0)
+        prev_t, prev = t, src
+    return out
+
+
+def source_line(sources: SourceSummary) -> str:
+    return "swing source: " + ", ".join(f"{k} {v:.1f} s" for k, v in sources.time_s.items())
+
+
 def _fmt(v: float, spec: str) -> str:
     return "-" if math.isnan(v) else format(v, spec)
 
@@ -118,15 +158,16 @@ def plot_log(rows: list[dict[str, str]], path: str | Path, title: str = "") -> P
         ylabel="height (m)",
         styles={"sp height": "--"},
     )
-    plot.lines(
-        axes[2],
-        t,
-        {
-            "swing north": plot.degrees(col("swing_n_rad")),
-            "swing east": plot.degrees(col("swing_e_rad")),
-        },
-        ylabel="swing (°)",
-    )
+    on_model = [r.get("swing_source") == "model" for r in rows]
+    swing_lines = {
+        "swing north": plot.degrees(col("swing_n_rad")),
+        "swing east": plot.degrees(col("swing_e_rad")),
+    }
+    if any(on_model):
+        swing_lines["on the model (no vision)"] = [
+            v if m else math.nan for v, m in zip(plot.degrees(col("swing_n_rad")), on_model)
+        ]
+    plot.lines(axes[2], t, swing_lines, ylabel="swing (°)")
     plot.lines(
         axes[3],
         t,
@@ -164,6 +205,7 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"{args.logs[0]}: no rows to summarise")
     torn = sum(log.torn_lines for log in logs)
     summary = summarise(rows)
+    sources = swing_sources(rows)
     events = [(r["t_ns"], r["events"]) for r in rows if r.get("events")]
     if args.json:
         print(
@@ -174,6 +216,12 @@ def run(args: argparse.Namespace) -> int:
                     "torn_lines": torn,
                     "modes": [s.public() for s in summary.values()],
                     "events": [{"t_ns": int(t), "events": e.split("|")} for t, e in events],
+                    "swing_sources_s": sources.time_s if sources else None,
+                    "swing_source_changes": [
+                        {"t_ns": t, "old": a, "new": b} for t, a, b in sources.changes
+                    ]
+                    if sources
+                    else None,
                 },
                 indent=2,
             )
@@ -187,6 +235,10 @@ def run(args: argparse.Namespace) -> int:
         t0 = number(rows[0], "t_ns")
         for t, e in events:
             print(f"  {(int(t) - t0) / 1e9:8.2f} s  {e.replace('|', ', ')}")
+        if sources is not None:
+            print(source_line(sources))
+            for ts, a, b in sources.changes:
+                print(f"  {(ts - t0) / 1e9:8.2f} s  swing source {a} > {b}")
     if args.plot:
         try:
             path = plot_log(rows, args.plot, title=Path(args.logs[0]).name)

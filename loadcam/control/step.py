@@ -44,6 +44,7 @@ from loadcam.control.inputs import (
 from loadcam.control.laws import AttitudeCommand, ControlParams, Measured, Sticks, Target, Vec3
 from loadcam.control.modes import MODE_TABLE, switch_band
 from loadcam.control.trajectory import TrajectorySpec, vertical_ramp, with_lead_in
+from loadcam.estimate import fallback
 from loadcam.types import Attitude
 
 HOLD_MODES = ("position_hold", "swing_free_loiter")
@@ -62,11 +63,15 @@ class StepConfig:
     control: ControlConfig
     laws: ControlParams
     swing: swing.SwingParams
+    estimate: fallback.EstimateParams | None = None  # camera-free fallback; None = off
 
     @classmethod
     def from_config(cls, cfg: Config) -> StepConfig:
         return cls(
-            cfg.control, ControlParams.from_config(cfg.control), swing.SwingParams.from_config(cfg)
+            cfg.control,
+            ControlParams.from_config(cfg.control),
+            swing.SwingParams.from_config(cfg),
+            fallback.EstimateParams.from_config(cfg),
         )
 
 
@@ -121,6 +126,7 @@ class ControllerState:
     fc_seen_armed: bool = False  # the FC reported armed since our last arm command
     armed_ns: int = 0  # when the last arm command was taken
     ref_d: float | None = None  # the ramped height reference (NED d)
+    estimator: fallback.EstimatorState = field(default_factory=fallback.EstimatorState)
 
 
 @dataclass(frozen=True)
@@ -137,6 +143,8 @@ class Outputs:
     events: tuple[Event, ...]
     rejects: tuple[str, ...]  # counter names of inputs refused this step
     command: AttitudeCommand
+    swing_source: str = "none"  # vision | model | none (loadcam.estimate.fallback)
+    swing_choice: fallback.Choice | None = None
 
 
 def _with(st: ControllerState, **changes: Any) -> ControllerState:
@@ -287,6 +295,7 @@ def controller_step(
         w.flags.add("load_stale")
     if est is not None and est.bridged:
         w.flags.add("swing_bridged")
+    est, choice = _swing_source(w, est, inp, m, dt)
 
     # -- pilot input
     pilot = inp.pilot
@@ -450,8 +459,41 @@ def controller_step(
         events=tuple(w.events),
         rejects=tuple(w.rejects),
         command=cmd,
+        swing_source=choice.source,
+        swing_choice=choice,
     )
     return st2, out
+
+
+def _swing_source(
+    w: _Step, est: swing.SwingEstimate | None, inp: Inputs, m: Measured, dt: float
+) -> tuple[swing.SwingEstimate | None, fallback.Choice]:
+    """Vision's estimate when there is one, else the best camera-free estimate within its
+    error bound (:func:`loadcam.estimate.fallback.select`), else none."""
+    p = w.cfg.estimate
+    if p is None:
+        return est, fallback.Choice("none" if est is None else "vision")
+    st, pose = w.st, w.st.pose
+    sent = st.sent
+    st_est, chosen, choice = fallback.select(
+        st.estimator,
+        p,
+        w.now,
+        vision=est,
+        pose_t_ns=None if pose is None else (pose.t_ns if pose.t_ns is not None else pose.rx_ns),
+        vel=None if pose is None else pose.vel,
+        attitude=(m.roll, m.pitch, m.yaw),
+        sent=None if sent is None else (sent.roll_us, sent.pitch_us, sent.throttle_us),
+        dt=dt,
+    )
+    w.st = _with(st, estimator=st_est)
+    if choice.source == "model":
+        w.flags.add(f"swing_model_{choice.model}")
+    if choice.past_bound:
+        w.flags.add("swing_model_past_bound")
+    if choice.extrapolating:
+        w.flags.add("swing_model_extrapolating")
+    return chosen, choice
 
 
 def _with_velocity(new: PoseSample, last: PoseSample | None) -> PoseSample:

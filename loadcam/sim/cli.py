@@ -171,7 +171,13 @@ def build_report(
         "out_dir": str(out),
         "driver": f"fast ({vision} vision, simulated clock)" if fast else "realtime (processes)",
     }
-    rep["targets"] = report.targets(rep)
+    from loadcam.estimate import evaluate
+    from loadcam.sim.scenarios import CAMERA_OFF_BASELINES
+
+    camera_off = evaluate.camera_off_report(out, names, CAMERA_OFF_BASELINES)
+    if camera_off:
+        rep["camera_off"] = camera_off
+    rep["targets"] = report.targets(rep) + evaluate.targets(camera_off)
     if plots:
         from loadcam.plot import PlotError
 

@@ -35,6 +35,7 @@ import numpy as np
 
 from loadcam.bus import topics
 from loadcam.config import Config
+from loadcam.control.blackbox import BlackBox, make_row
 from loadcam.schema import Load, Message, VehiclePose
 from loadcam.sim import report, scenarios
 from loadcam.sim.physics import swing_angles
@@ -108,6 +109,8 @@ def run_fast(
 
     scfg = cs.StepConfig.from_config(cfg)
     cstate = cs.initial_state(scfg)
+    # the controller's own black box, as the real-time runner's controller writes it
+    blackbox = BlackBox(out_dir / "blackbox", flush_s=1.0) if cfg.blackbox.enabled else None
     period_ns = round(1e9 / cfg.control.rate_hz)
     next_ctrl_ns = T0_NS
     pending: collections.deque[tuple[int, Load]] = collections.deque()
@@ -119,6 +122,8 @@ def run_fast(
         world,
         driver=f"fast ({vision} vision, simulated clock, in-process controller_step)",
     )
+    if scfg.estimate is not None:
+        meta["swing_fallback"] = scfg.estimate.describe()
     counts = collections.Counter[str]()
 
     def see(req: dict[str, Any]) -> Load:
@@ -187,6 +192,9 @@ def run_fast(
         )
         commands.clear()
         cstate, out = cs.controller_step(cstate, inputs, scfg, now_ns)
+        if blackbox is not None:
+            load_ned = load.load_ned if load is not None else None
+            blackbox.write(make_row(now_ns, out, cstate.pose, inputs.attitude, load_ned))
         for r in out.rejects:
             counts[r] += 1
         top = max(out.aux) if out.aux else 4
@@ -252,6 +260,8 @@ def run_fast(
         status.done()
         truth_log.close()
         track_log.close()
+        if blackbox is not None:
+            blackbox.close()
         meta["counters"] = {**world.counters.__dict__, "controller": dict(counts)}
         meta["slack_steps"] = world.counters.slack_steps
         (out_dir / "scenario.json").write_text(json.dumps(meta, indent=2, default=str) + "\n")

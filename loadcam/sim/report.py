@@ -412,6 +412,9 @@ def format_report(report: Mapping[str, Any]) -> str:
             f"RMS swing ratio = {_fmt(c.get('rms_swing_ratio'))}, "
             f"RMS dynamic swing ratio = {_fmt(c.get('rms_dynamic_swing_ratio'))}"
         )
+    from loadcam.estimate.evaluate import format_lines
+
+    lines += format_lines(report.get("camera_off", {}))
     for t in report.get("targets", []):
         lines.append(
             f"target {t['name']}: {t['value']} (want {t['want']}) -> {'MET' if t['met'] else 'NOT MET'}"

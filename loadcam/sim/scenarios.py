@@ -74,6 +74,56 @@ class Scenario:
         return "swing_free_loiter" if self.swing_free else "position_hold"
 
 
+CAMERA_OFF_S = (5, 10, 30)
+CAMERA_OFF_FIGURE8_AT_S = 4.0  # into the figure-of-eight's manoeuvre (lead-in done)
+
+
+def _camera_off_scenarios() -> list[Scenario]:
+    """Issue 13's evaluation: the camera off for 5, 10 and 30 s during the step (from the
+    step on) and during the figure-of-eight (from 4 s into it), swing-free control on; and
+    the long figure-of-eight without swing-free control the 30 s window is compared with.
+    The swing term then runs on the camera-free estimate (loadcam.estimate) or is off."""
+    out = []
+    for off in CAMERA_OFF_S:
+        out.append(
+            Scenario(
+                f"step_camera_off_{off}",
+                "step",
+                True,
+                f"the swing-free 1 m step with the camera off for {off} s from the step on",
+                after_s=max(10.0, off + 5.0),
+                dropout_at_s=0.0,
+                dropout_s=float(off),
+            )
+        )
+        laps = 2.0 if off <= 10 else 5.0
+        out.append(
+            Scenario(
+                f"figure8_camera_off_{off}",
+                "figure8",
+                True,
+                f"the swing-free figure of eight with the camera off for {off} s, "
+                f"{CAMERA_OFF_FIGURE8_AT_S:g} s into it",
+                period_s=8.0,
+                laps=laps,
+                dropout_at_s=CAMERA_OFF_FIGURE8_AT_S,
+                dropout_s=float(off),
+            )
+        )
+    out.append(
+        Scenario(
+            "figure8_long_no_swing_free",
+            "figure8",
+            False,
+            "five laps of the figure of eight without swing-free control (the 30 s "
+            "camera-off run's baseline)",
+            period_s=8.0,
+            laps=5.0,
+        )
+    )
+    return out
+
+
 SCENARIOS: dict[str, Scenario] = {
     s.name: s
     for s in (
@@ -129,6 +179,7 @@ SCENARIOS: dict[str, Scenario] = {
             period_s=8.0,
             laps=2.0,
         ),
+        *_camera_off_scenarios(),
         Scenario(
             "camera_dropout",
             "step",
@@ -145,6 +196,13 @@ COMPARISONS: dict[str, tuple[str, str]] = {
     "step": ("step", "step_no_swing_free"),
     "circle": ("circle", "circle_no_swing_free"),
     "figure8": ("figure8", "figure8_no_swing_free"),
+}
+# camera-off runs and the run without swing-free control whose swing they are compared with
+# over the same window (the camera-off window, relative to the manoeuvre's start)
+CAMERA_OFF_BASELINES: dict[str, str] = {
+    **{f"step_camera_off_{s}": "step_no_swing_free" for s in CAMERA_OFF_S},
+    **{f"figure8_camera_off_{s}": "figure8_no_swing_free" for s in CAMERA_OFF_S if s <= 10},
+    "figure8_camera_off_30": "figure8_long_no_swing_free",
 }
 
 
@@ -254,6 +312,23 @@ def script(s: Scenario, start: Vec3, lead_in_s: float) -> Generator[Action, floa
     t = yield WaitUntil(t + s.settle_s, "settle")
 
     t0 = yield Mark("t_manoeuvre_start_s")
+    # the camera's off and on times (relative to the manoeuvre's start), carried out by
+    # ``wait`` whenever one falls before the time it waits for
+    camera: list[tuple[float, bool, str]] = []
+    if s.dropout_s > 0:
+        camera = [
+            (t0 + s.dropout_at_s, False, "t_dropout_start_s"),
+            (t0 + s.dropout_at_s + s.dropout_s, True, "t_dropout_end_s"),
+        ]
+
+    def wait(t_until: float, label: str) -> Generator[Action, float, float]:
+        while camera and camera[0][0] <= t_until:
+            t_cam, on, mark = camera.pop(0)
+            yield WaitUntil(t_cam, label)
+            yield Control("camera_on", on)
+            yield Mark(mark)
+        return (yield WaitUntil(t_until, label))
+
     end: Vec3 = start
     if s.kind == "step":
         end = (start[0] + s.size_m, start[1], start[2])
@@ -277,25 +352,21 @@ def script(s: Scenario, start: Vec3, lead_in_s: float) -> Generator[Action, floa
                 "swing_free": s.swing_free,
             },
         )
-        t = yield WaitUntil(t0 + COMMAND_GAP_S, "manoeuvre")
+        t = yield from wait(t0 + COMMAND_GAP_S, "manoeuvre")
         ref, _ = trajectory_reference(s, start, t, lead_in_s)
         yield Control("reference", ref)
         yield Put("control/mode", {"mode": "swing_free_trajectory"})
-        t = yield WaitUntil(t + lead_in_s + s.manoeuvre_s, "manoeuvre")
+        t = yield from wait(t + lead_in_s + s.manoeuvre_s, "manoeuvre")
         end = ref(t)
         yield Control("reference", lambda _t, p=end: p)
         yield Put("control/setpoint", {"pos_ned_m": list(end)})
         yield Put("control/mode", {"mode": s.hold_mode})
     t_end = yield Mark("t_manoeuvre_end_s")
     yield Control("phase", "after")
-    if s.dropout_s > 0:
-        yield WaitUntil(t0 + s.dropout_at_s, "after")
-        yield Control("camera_on", False)
-        yield Mark("t_dropout_start_s")
-        yield WaitUntil(t0 + s.dropout_at_s + s.dropout_s, "dropout")
+    t = yield from wait(t_end + s.after_s, "after")
+    if camera:  # a window past the end: the camera back on before the disarm
         yield Control("camera_on", True)
         yield Mark("t_dropout_end_s")
-    t = yield WaitUntil(t_end + s.after_s, "after")
     yield Mark("t_stop_s")
     yield Control("phase", "disarm")
     yield Put("control/arm", {"arm": False})

@@ -182,8 +182,9 @@ def fit(
     z_mean = all_in.mean(axis=0)
     z_scale = np.maximum(all_in.std(axis=0), 1e-3)
     best: tuple[float, float, float, np.ndarray] | None = None
-    for leak in LEAKS:
-        res = esn.make_reservoir(
+
+    def reservoir(leak: float) -> esn.Reservoir:
+        return esn.make_reservoir(
             len(ft.FEATURES),
             size,
             rho=rho,
@@ -194,6 +195,9 @@ def fit(
             z_mean=z_mean,
             z_scale=z_scale,
         )
+
+    for leak in LEAKS:
+        res = reservoir(leak)
         s_tr, y_tr = _regressors(res, train)
         s_va, y_va = _regressors(res, val)
         for beta in RIDGES:
@@ -209,17 +213,7 @@ def fit(
     assert best is not None
     _, leak, beta, rmse = best
     say(f"chose leak {leak:g}, ridge {beta:g}; refitting on all {len(runs)} run(s)")
-    res = esn.make_reservoir(
-        len(ft.FEATURES),
-        size,
-        rho=rho,
-        leak=leak,
-        input_scale=input_scale,
-        density=density,
-        seed=seed,
-        z_mean=z_mean,
-        z_scale=z_scale,
-    )
+    res = reservoir(leak)
     s_all, y_all = _regressors(res, runs)
     readout = esn.fit_ridge(s_all, y_all, beta, n_direct=1 + len(ft.FEATURES))
     used_in = np.vstack([r.inputs[r.use] for r in runs])

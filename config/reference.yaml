@@ -132,6 +132,7 @@ fc:
   reconnect_max_s: 2.0  # [0.01..60.0] backoff cap (doubles up to it)
   down_after: 3  # [0..100] timed-out requests in a row that count as a lost link; 0 = never
   max_payload: 4096  # [64..65535] largest MSP payload accepted, bytes
+  sim_serial_rate_hz: 1000.0  # [0.0..10000.0] the simulated FC answers one MSP command per run of its serial task at this rate, as Betaflight does at serial_update_rate_hz (default 100; docs/fc-setup.md asks for 1000); 0 = answer at once
 blackbox:
   dir: "logs"  # folder for black-box CSV logs
   max_bytes: 50000000  # [10000..10000000000] rotate at this size

@@ -414,6 +414,14 @@ class FcConfig:
         3, lo=0, hi=100, doc="timed-out requests in a row that count as a lost link; 0 = never"
     )
     max_payload: int = key(4096, lo=64, hi=65535, doc="largest MSP payload accepted, bytes")
+    sim_serial_rate_hz: float = key(
+        1000.0,
+        lo=0.0,
+        hi=10000.0,
+        doc="the simulated FC answers one MSP command per run of its serial task at this rate, "
+        "as Betaflight does at serial_update_rate_hz (default 100; docs/fc-setup.md asks "
+        "for 1000); 0 = answer at once",
+    )
 
 
 @dataclass(frozen=True)

@@ -91,6 +91,9 @@ class Status(Message, frozen=True, kw_only=True, omit_defaults=True):
     last_error: str | None
     # control
     overruns: int | None = None
+    rate_hz: float | None = None  # the loop's rate now: below configured when the MSP link
+    rate_hz_configured: float | None = None  # cannot deliver it (loadcam/msp/pacing.py)
+    paced_by_link: str | None = None  # e.g. "paced to 42 Hz of 100 (link delivers 47 cycles/s)"
     link_state: str | None = None
     mode: Mode | None = None
     armed: bool | None = None

@@ -406,3 +406,29 @@ def test_rc_readback_of_our_own_late_frames_is_no_stick_override(tmp_path, lag):
         fc.close()
     assert proc.returncode == 0, out
     assert out.count("(stick_override)") == 1, out
+
+
+@pytest.mark.slow
+def test_loop_paces_to_the_fc_serial_task(tmp_path):
+    # An FC whose serial task answers 40 commands/s (Betaflight answers one MSP command per
+    # run): each loop cycle needs two (SET_RAW_RC, ATTITUDE), so 100 Hz cannot be had. The
+    # loop must say it is paced by the link in its status, not silently overrun.
+    port = free_port()
+    fc = SimFlightController(rx_loss_s=RX_LOSS_S, failsafe_delay_s=5.0, msp_rate_hz=40.0)
+    fc_port = fc.serve_tcp("127.0.0.1", free_port())
+    proc = start(write_config(tmp_path, port, rate_hz=100.0), f"tcp://127.0.0.1:{fc_port}")
+    ground = Ground(port)
+    try:
+        status = ground.wait(
+            lambda: (s := ground.status.get()) and s.paced_by_link and s,
+            30.0,
+            lambda: f"a paced status; last {ground.status.get()}",
+        )
+        assert status.rate_hz_configured == 100.0
+        assert status.rate_hz < 25.0  # <= 20 cycles/s delivered, with a margin
+        assert "paced to" in status.paced_by_link
+    finally:
+        ground.close()
+        out = stop(proc)
+        fc.close()
+    assert "loop paced to" in out

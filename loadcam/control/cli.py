@@ -167,6 +167,8 @@ class ControlProcess:
         self._gimbal_state: Any = None
         self.link_ok = self.fc.link_state == "up"
         self.loops = 0
+        self.overruns = 0
+        self.pacer: Any = None  # loadcam.msp.pacing.LinkPacer while run() runs
         self.fc_armed: bool | None = None
         self.fc_arming_disabled: list[str] | None = None
         self._next_fc_status = 0
@@ -274,7 +276,11 @@ class ControlProcess:
         if not self.link_ok:
             return None
         try:
-            gps, alt = self.fc.raw_gps(), self.fc.altitude()
+            from loadcam.msp.messages import Altitude, Cmd, RawGps
+
+            # One MSP_MULTIPLE_MSP request where the FC has it: one serial-task run, not two.
+            got = self.fc.read_many((Cmd.RAW_GPS, Cmd.ALTITUDE))
+            gps, alt = RawGps.decode(got[Cmd.RAW_GPS]), Altitude.decode(got[Cmd.ALTITUDE])
         except MspError as exc:
             self.counters.add("msp_pose_failed")
             self.last_error = f"MSP pose: {exc}"
@@ -407,6 +413,9 @@ class ControlProcess:
                 },
                 last_error=self.last_error,
                 overruns=overruns,
+                rate_hz=round(self.pacer.rate_hz, 1) if self.pacer else None,
+                rate_hz_configured=self.cfg.control.rate_hz,
+                paced_by_link=self.pacer.text() if self.pacer and self.pacer.limited else None,
                 link_state=self.fc.link_state,
                 mode=Mode(self.state.mode),
                 armed=self.state.armed,
@@ -431,8 +440,13 @@ class ControlProcess:
     # ---- the loop
 
     def run(self, duration_s: float | None = None) -> None:
+        from loadcam.msp.pacing import LinkPacer
+
         c = self.cfg.control
         keeper = RateKeeper(c.rate_hz)
+        # The loop follows what the MSP link delivers instead of overrunning it (pacing.py).
+        self.pacer = pacer = LinkPacer(c.rate_hz)
+        overruns_before = 0
         start = now_ns()
         end = None if duration_s is None else start + int(duration_s * 1e9)
         state_period = int(1e9 / c.state_hz)
@@ -463,6 +477,12 @@ class ControlProcess:
                     self.last_event = f"{e.kind} {e.old} -> {e.new} ({e.cause})"
                     self.say(self.last_event)
                 self.send(self.rc_command(out, dt), now)
+                t_sent = now_ns()
+                if self.link_ok and pacer.update((t_sent - now) / 1e9, t_sent / 1e9):
+                    overruns_before += keeper.overruns
+                    keeper = RateKeeper(pacer.rate_hz)
+                    self.say(f"loop {pacer.text()}")
+                self.overruns = overruns_before + keeper.overruns
                 self.loops += 1
                 fps_n += 1
                 if now - fps_t >= 1_000_000_000:
@@ -471,13 +491,14 @@ class ControlProcess:
                     self.publish_state(out)
                     next_state = now + state_period
                 if now >= next_status:
-                    self.publish_status(fps, keeper.overruns)
+                    self.publish_status(fps, self.overruns)
                     next_status = now + status_period
                 if now >= next_progress:
                     next_progress = now + int(PROGRESS_S * 1e9)
                     line = (
-                        f"mode {out.mode}{' ARMED' if out.armed else ''}, {fps:.0f} Hz, overruns "
-                        f"{keeper.overruns}, FC {self.fc.link_state}, flags "
+                        f"mode {out.mode}{' ARMED' if out.armed else ''}, {fps:.0f} Hz "
+                        f"({pacer.text()}), overruns "
+                        f"{self.overruns}, FC {self.fc.link_state}, flags "
                         f"{','.join(out.flags) or '-'}"
                     )
                     self.say(f"{(now - start) / 1e9:.0f} s: {line}")

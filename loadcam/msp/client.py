@@ -57,6 +57,8 @@ from loadcam.msp.messages import (
     Status,
     attitude_from_msp,
     command_name,
+    multiple_msp_replies,
+    multiple_msp_request,
     parse_rcmap,
 )
 from loadcam.msp.transport import Transport, open_transport
@@ -134,6 +136,7 @@ class MspClient:
         self._closed = False
         self._api: ApiVersion | None = None  # asked once per link-up, for firmware facts
         self._variant: FcVariant | None = None
+        self._multiple: bool | None = None  # does the FC answer MSP_MULTIPLE_MSP?
         # Start order never matters: a link that cannot open yet is retried on use.
         with self._lock, contextlib.suppress(MspLinkDown):
             self._ensure_link()
@@ -198,6 +201,7 @@ class MspClient:
         self._silent_requests = 0
         self._api = None  # the FC may have been re-flashed while the link was down
         self._variant = None
+        self._multiple = None
         if self._ever_up:
             self._counts["reconnects"] += 1
         self._ever_up = True
@@ -409,6 +413,47 @@ class MspClient:
         except MspDecodeError:
             self._counts["decode_errors"] += 1
             raise
+
+    @property
+    def has_multiple_msp(self) -> bool | None:
+        """Whether the FC answered MSP_MULTIPLE_MSP (None: not tried on this link yet)."""
+        return self._multiple
+
+    def read_many(self, commands: Iterable[int]) -> dict[int, bytes]:
+        """Several read commands' reply payloads. Where the FC has MSP_MULTIPLE_MSP (230;
+        Betaflight since 4.0) they go in one request, which the FC's serial task answers in
+        one run instead of one per command; else (iNAV, old firmware: an error reply, tried
+        once per link-up) they are pipelined one request each. A command the FC refuses
+        raises :class:`MspErrorReply` either way."""
+        cmds = [int(c) for c in commands]
+        if not cmds:
+            return {}
+        out: dict[int, bytes] = {}
+        if self._multiple is not False and all(0 < c < 255 for c in cmds):
+            try:
+                payload = self.request(Cmd.MULTIPLE_MSP, multiple_msp_request(cmds))
+            except MspErrorReply:
+                if self._multiple is None:
+                    self._multiple = False  # not this firmware: fall back below
+                else:
+                    raise  # it has it, so one of the commands was refused
+            else:
+                self._multiple = True
+                try:
+                    out = multiple_msp_replies(cmds, payload)
+                except MspDecodeError:
+                    self._counts["decode_errors"] += 1
+                    raise
+        rest = [c for c in cmds if c not in out]
+        if rest:
+            data = b"".join(request_bytes(c, b"", self.version) for c in rest)
+            got = self._exchange(data, len(rest), rest, rest[-1])
+            for c in rest:
+                frame = got.get(c)
+                if frame is None:
+                    raise MspTimeout(f"no reply from {self.name} to {command_name(c)}")
+                out[c] = self._check(frame, self._counts)
+        return out
 
     def snapshot(self) -> dict[str, Any]:
         """State for status messages: link state, last error and counters."""

@@ -48,6 +48,7 @@ class Cmd(enum.IntEnum):
     ANALOG = 110
     STATUS_EX = 150
     SET_RAW_RC = 200
+    MULTIPLE_MSP = 230
 
 
 def command_name(command: int) -> str:
@@ -629,6 +630,34 @@ class SetRawRc:
     def decode(cls, payload: bytes) -> SetRawRc:
         n = len(payload) // 2
         return cls(struct.unpack_from(f"<{n}H", payload, 0))
+
+
+def multiple_msp_request(commands: Sequence[int]) -> bytes:
+    """MSP_MULTIPLE_MSP (230) request payload: one u8 per read command (v1 numbers only)."""
+    if not commands:
+        raise MspValueError("MSP_MULTIPLE_MSP needs at least one command")
+    for c in commands:
+        _check_range("MSP_MULTIPLE_MSP command", c, 1, 254)
+    return bytes(commands)
+
+
+def multiple_msp_replies(commands: Sequence[int], payload: bytes) -> dict[int, bytes]:
+    """The replies in an MSP_MULTIPLE_MSP answer: u8 size + payload per command, in request
+    order (Betaflight ``msp.c``). The FC stops early when its reply buffer is full, so fewer
+    replies than commands is normal; a size running past the end is a decode error."""
+    out: dict[int, bytes] = {}
+    pos = 0
+    for c in commands:
+        if pos >= len(payload):
+            break
+        size = payload[pos]
+        if pos + 1 + size > len(payload):
+            raise MspDecodeError(
+                f"MSP_MULTIPLE_MSP reply for {c} says {size} bytes, only {len(payload) - pos - 1} left"
+            )
+        out[c] = bytes(payload[pos + 1 : pos + 1 + size])
+        pos += 1 + size
+    return out
 
 
 MESSAGE_TYPES: dict[int, type] = {

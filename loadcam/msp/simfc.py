@@ -24,6 +24,7 @@ the rules. ``serve_tcp`` / ``serve_pty`` run small server threads for real byte 
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import math
 import numbers
@@ -139,6 +140,7 @@ class SimFlightController:
         variant: str = "BTFL",
         fc_version: tuple[int, int, int] = (4, 5, 1),
         api_version: tuple[int, int] = (1, 46),
+        msp_rate_hz: float = 0.0,
     ) -> None:
         self._where = parse_rcmap(rcmap)
         if not 1 <= arm_aux <= MAX_RC_CHANNELS - 4:
@@ -155,6 +157,9 @@ class SimFlightController:
         self.variant = FcVariant(variant)
         self.fc_version = FcVersion(*fc_version)
         self.api_version = ApiVersion(0, *api_version)
+        if not (msp_rate_hz == 0.0 or 1.0 <= msp_rate_hz <= 10000.0):
+            raise ValueError(f"msp_rate_hz must be 0 (unlimited) or 1..10000, got {msp_rate_hz}")
+        self.msp_rate_hz = float(msp_rate_hz)
         # The arming-disable table of the emulated release (bit positions move between them).
         self.flag_table = arming_flag_table(api_version)
         self._bit = {
@@ -184,6 +189,7 @@ class SimFlightController:
             "arms": 0,
             "disarms": 0,
             "failsafes": 0,
+            "msp_deferred": 0,
         }
         self._servers: list[_Server] = []
         self._update()
@@ -367,7 +373,8 @@ class SimFlightController:
     # ------------------------------------------------------------------ MSP
 
     def session(self) -> _Session:
-        """A protocol session (one per connection): ``feed(bytes) -> reply bytes``."""
+        """A protocol session (one per connection): ``feed(bytes) -> reply bytes``, and
+        with ``msp_rate_hz`` set, ``poll()`` for the replies that fell due since."""
         return _Session(self)
 
     def handle_frame(self, frame: MspFrame) -> MspFrame | None:
@@ -394,6 +401,18 @@ class SimFlightController:
             self._rc_frame(struct.unpack_from(f"<{n}H", payload, 0))
             return b""
         self._update()
+        if command == Cmd.MULTIPLE_MSP:
+            # Betaflight answers u8 size + reply per read command, refusing the whole request
+            # when any of them is refused (``msp.c`` case MSP_MULTIPLE_MSP).
+            if not payload:
+                return None
+            out = bytearray()
+            for c in payload:
+                one = None if c in (Cmd.MULTIPLE_MSP, Cmd.SET_RAW_RC) else self._answer(c, b"")
+                if one is None or len(one) > 255:
+                    return None
+                out += bytes((len(one),)) + one
+            return bytes(out)
         if command == Cmd.API_VERSION:
             return self.api_version.encode()
         if command == Cmd.FC_VARIANT:
@@ -516,19 +535,56 @@ def _i32(v: float) -> int:
 
 
 class _Session:
-    """One connection's parser and reply encoder."""
+    """One connection's parser and reply encoder.
+
+    With ``fc.msp_rate_hz`` = 0 every complete request is answered at once. Otherwise it
+    behaves as Betaflight's serial task (``src/main/msp/msp_serial.c``
+    ``mspSerialProcess``): the task runs at ``serial_update_rate_hz`` on the FC's clock
+    (ticks at whole multiples of the period) and each run handles **at most one** MSP
+    command; further requests wait in the port's buffer for later runs. A SET_RAW_RC
+    takes effect at the run that handles it, so queued RC is late RC."""
 
     def __init__(self, fc: SimFlightController) -> None:
         self.fc = fc
         self.parser = MspParser()
+        self.rate_hz = fc.msp_rate_hz
+        self._pending: collections.deque[MspFrame] = collections.deque()
+        self._next_tick = -math.inf
+
+    def _answer(self, frame: MspFrame) -> bytes:
+        reply = self.fc.handle_frame(frame)
+        return encode_frame(reply) if reply is not None else b""
 
     def feed(self, data: bytes) -> bytes:
+        frames = self.parser.feed(data)
+        if not self.rate_hz:
+            return b"".join(self._answer(f) for f in frames)
+        if self._pending:
+            self.fc.count("msp_deferred", len(frames))
+        elif len(frames) > 1:
+            self.fc.count("msp_deferred", len(frames) - 1)
+        self._pending.extend(frames)
+        return self.poll()
+
+    def poll(self) -> bytes:
+        """The replies to the requests whose serial-task run has come (one per run)."""
+        if not self._pending:
+            return b""
+        period = 1.0 / self.rate_hz
+        now = self.fc._clock()
+        if self._next_tick < now - period:  # idle since: the next run is the next tick
+            self._next_tick = math.ceil(now * self.rate_hz - 1e-6) / self.rate_hz
         out = bytearray()
-        for frame in self.parser.feed(data):
-            reply = self.fc.handle_frame(frame)
-            if reply is not None:
-                out += encode_frame(reply)
+        while self._pending and self._next_tick <= now + 1e-9:
+            out += self._answer(self._pending.popleft())
+            self._next_tick += period
         return bytes(out)
+
+    def next_due_s(self) -> float | None:
+        """Seconds until the next queued request is answered (None: nothing queued)."""
+        if not self._pending:
+            return None
+        return max(0.0, self._next_tick - self.fc._clock())
 
 
 class _Server:
@@ -576,8 +632,12 @@ class _TcpServer(_Server):
         session = self.fc.session()
         try:
             while not self._stop.is_set():
-                ready, _, _ = select.select([conn], [], [], 0.1)
+                due = session.next_due_s()
+                ready, _, _ = select.select([conn], [], [], 0.1 if due is None else due)
                 if not ready:
+                    reply = session.poll()
+                    if reply:
+                        conn.sendall(reply)
                     continue
                 data = conn.recv(65536)
                 if not data:
@@ -632,18 +692,15 @@ class _PtyServer(_Server):
         master = self._master
         while not self._stop.is_set():
             try:
-                ready, _, _ = select.select([master], [], [], 0.1)
-                if not ready:
-                    continue
-                data = os.read(master, 65536)
+                due = session.next_due_s()
+                ready, _, _ = select.select([master], [], [], 0.1 if due is None else due)
+                data = os.read(master, 65536) if ready else b""
             except OSError:
                 if self._stop.is_set():
                     return
                 time.sleep(0.01)
                 continue
-            if not data:
-                continue
-            reply = session.feed(data)
+            reply = session.feed(data) if data else session.poll()
             view = memoryview(reply)
             try:
                 while view:

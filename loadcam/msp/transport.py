@@ -296,6 +296,7 @@ class SimTransport:
     def read(self, timeout_s: float) -> bytes:
         if not self._open:
             raise MspLinkDown("sim link is closed")
+        self._rx += self._session.poll()  # replies a rate-limited FC has released since
         if not self._rx:
             if timeout_s > 0:
                 time.sleep(min(timeout_s, 0.01))

@@ -89,7 +89,11 @@ def run_fast(
     out_dir.mkdir(parents=True, exist_ok=True)
     status = status or StatusLine()
     clock_ns = [T0_NS]
-    fc = SimFlightController(rcmap=cfg.control.rcmap, clock=lambda: clock_ns[0] / 1e9)
+    fc = SimFlightController(
+        rcmap=cfg.control.rcmap,
+        clock=lambda: clock_ns[0] / 1e9,
+        msp_rate_hz=cfg.fc.sim_serial_rate_hz,
+    )
     link = fc.session()
     bus = _LocalBus()
     captures: list[dict[str, Any]] = []
@@ -209,6 +213,7 @@ def run_fast(
         nonlocal next_ctrl_ns
         world.tick()
         clock_ns[0] = world.host_ns(world.state.t_s)
+        link.poll()  # RC frames queued for the FC's serial task take effect at its runs
         for req in captures:
             pending.append((req["t_capture_ns"] + latency_ns, see(req)))
         captures.clear()

@@ -216,7 +216,11 @@ def run_scenario(
     opened = contextlib.ExitStack()  # closed in reverse order, whatever happens
     try:
         fc_clock: list[Callable[[], float]] = [lambda: 0.0]
-        fc = SimFlightController(rcmap=cfg.control.rcmap, clock=lambda: fc_clock[0]())
+        fc = SimFlightController(
+            rcmap=cfg.control.rcmap,
+            clock=lambda: fc_clock[0](),
+            msp_rate_hz=cfg.fc.sim_serial_rate_hz,
+        )
         opened.callback(fc.close)
         fc_port = fc.serve_tcp("127.0.0.1", 0)
         ccfg = child_config(cfg, zenoh_port, fc_port, out_dir)

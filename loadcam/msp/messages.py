@@ -19,7 +19,7 @@ from __future__ import annotations
 import enum
 import math
 import struct
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -579,6 +579,13 @@ class RcCommand:
                 f"RcCommand.{name} must be in {RC_MIN_US}..{RC_MAX_US} µs, got {value!r}"
             )
         return v
+
+    @classmethod
+    def from_aux(cls, sticks_us: tuple[int, int, int, int], aux_us: Mapping[int, int]) -> RcCommand:
+        """Sticks (roll, pitch, yaw, throttle) and AUX channels by RC channel number (1-based,
+        >= 5); channels up to the highest given that are not given are 1000 µs."""
+        top = max(aux_us) if aux_us else 4
+        return cls(*sticks_us, tuple(aux_us.get(ch, RC_MIN_US) for ch in range(5, top + 1)))
 
     def internal(self) -> tuple[int, ...]:
         """roll, pitch, yaw, throttle, aux… (MSP_RC order)."""

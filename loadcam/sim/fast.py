@@ -8,10 +8,9 @@ processes, stepped by the simulated clock:
 * the same world (:class:`loadcam.sim.world.World`: physics, noise, pose, truth log) and the
   same scenario script (:func:`loadcam.sim.scenarios.script`);
 * the same simulated flight controller (:class:`loadcam.msp.simfc.SimFlightController` on
-  the simulated clock, fed real MSP SET_RAW_RC bytes, so its arming, RX-loss and failsafe
-  rules apply);
-* the controller's loop body (:func:`loadcam.control.step.controller_step`) at
-  ``control.rate_hz``, with the ground commands parsed by the controller's own parsers;
+  the simulated clock) behind the real MSP client (in-process transport, real MSP bytes);
+* the controller process's own loop (:class:`loadcam.control.loop.ControlLoop`) at
+  ``control.rate_hz``, with in-memory bus ports;
 * vision either ``render`` (the renderer and the tracker pipeline,
   :class:`loadcam.track.pipeline.Tracker`, on every frame)
   or ``model`` (the true load vector at the capture instant with ``MODEL_NOISE_RAD`` of
@@ -19,8 +18,8 @@ processes, stepped by the simulated clock:
   than real time (a 12 s step in 3-4 s here). Either way the
   estimate reaches the controller ``camera.latency_ms`` after its capture.
 
-What it does not exercise: Zenoh, the MSP transport and the processes' own glue (their
-rate keepers, slots and staleness on the host clock). The report says which mode made it.
+What it does not exercise: Zenoh, the serial/TCP MSP transports and the processes' rate
+keepers on the host clock. The report says which mode made it.
 """
 
 from __future__ import annotations
@@ -35,8 +34,12 @@ import numpy as np
 
 from loadcam.bus import topics
 from loadcam.config import Config
-from loadcam.control.blackbox import BlackBox, make_row
-from loadcam.schema import Load, Message, VehiclePose
+from loadcam.control.blackbox import BlackBox
+from loadcam.control.loop import ControlLoop
+from loadcam.msp.client import MspClient
+from loadcam.msp.simfc import SimFlightController
+from loadcam.msp.transport import SimTransport
+from loadcam.schema import Load, Message
 from loadcam.sim import report, scenarios
 from loadcam.sim.physics import swing_angles
 from loadcam.sim.runner import SimError, StatusLine, run_meta
@@ -48,24 +51,41 @@ MODEL_NOISE_RAD = math.radians(0.3)
 VISIONS = ("model", "render")
 
 
-class _LocalBus:
-    """Stands in for the bus inside one process: keeps the newest pose (checked into its
-    type as a received one is)."""
+class _LocalPorts:
+    """The bus inside one process: the world's pose and the tracker's loads in, the
+    scenario's commands queued, the loop's messages encoded (checked) and dropped."""
 
     def __init__(self) -> None:
-        self.pose: tuple[int, VehiclePose] | None = None
+        self.streams: dict[str, tuple[int, Any]] = {}
+        self._fresh: set[str] = set()
+        self.commands: dict[str, list[tuple[int, Any]]] = collections.defaultdict(list)
 
-    def publish(
-        self, topic: str, fields: Message | dict[str, Any], *, t_ns: int | None = None
-    ) -> bytes:
+    def deliver(self, topic: str, rx_ns: int, msg: Any) -> None:
+        self.streams[topic] = (rx_ns, msg)
+        self._fresh.add(topic)
+
+    # the world's side (World publishes the pose and truth here)
+    def publish(self, topic: str, fields: Message | dict[str, Any], t_ns: int | None = None) -> str:
+        msg = topics.message(topic, fields) if isinstance(fields, dict) else fields
         if topic == "vehicle/pose" and t_ns is not None:
-            msg = topics.message(topic, fields) if isinstance(fields, dict) else fields
-            assert isinstance(msg, VehiclePose)
-            self.pose = (t_ns, msg)
-        return b""
+            self.deliver(topic, t_ns, msg)
+        else:
+            topics.encode(topic, msg, t_ns=t_ns)
+        return ""
 
     def put_raw(self, topic: str, payload: bytes, attachment: bytes | None = None) -> None:
         return None
+
+    # the loop's side (LoopInputs)
+    def newest(self, topic: str) -> tuple[int, Any] | None:
+        if topic not in self._fresh:
+            return None
+        self._fresh.discard(topic)
+        return self.streams[topic]
+
+    def drain(self, topic: str) -> list[tuple[int, Any]]:
+        out, self.commands[topic] = self.commands[topic], []
+        return out
 
 
 def run_fast(
@@ -78,24 +98,15 @@ def run_fast(
 ) -> dict[str, Any]:
     """Run ``scenario`` on the simulated clock (module docstring); returns its figures,
     recomputed from the logs written to ``out_dir``."""
-    from loadcam.control import inputs as ci
-    from loadcam.control import step as cs
-    from loadcam.msp.codec import request_bytes
-    from loadcam.msp.messages import Cmd, RcCommand, SetRawRc
-    from loadcam.msp.simfc import SimFlightController
-
     if vision not in VISIONS:
         raise ValueError(f"vision must be one of {', '.join(VISIONS)}, got {vision!r}")
     out_dir.mkdir(parents=True, exist_ok=True)
     status = status or StatusLine()
     clock_ns = [T0_NS]
-    fc = SimFlightController(
-        rcmap=cfg.control.rcmap,
-        clock=lambda: clock_ns[0] / 1e9,
-        msp_rate_hz=cfg.fc.sim_serial_rate_hz,
-    )
-    link = fc.session()
-    bus = _LocalBus()
+    # Answers at once (no fc.sim_serial_rate_hz): the MSP client waits on the host clock,
+    # and the simulated clock stands still inside a tick.
+    fc = SimFlightController(rcmap=cfg.control.rcmap, clock=lambda: clock_ns[0] / 1e9)
+    bus = _LocalPorts()
     captures: list[dict[str, Any]] = []
     truth_log = report.CsvLog(out_dir / "truth.csv", report.TRUTH_COLUMNS)
     track_log = report.CsvLog(out_dir / "track.csv", report.TRACK_COLUMNS)
@@ -111,23 +122,27 @@ def run_fast(
         render = make_renderer(cfg)
         tracker = Tracker(cfg, live=True)
 
-    scfg = cs.StepConfig.from_config(cfg)
-    cstate = cs.initial_state(scfg)
+    f = cfg.fc
+    client = MspClient(
+        SimTransport(fc), timeout_s=f.timeout_s, retries=f.retries, rcmap=cfg.control.rcmap,
+        version=f.msp_version, down_after=f.down_after, max_payload=f.max_payload,
+    )  # fmt: skip
     # the controller's own black box, as the real-time runner's controller writes it
     blackbox = BlackBox(out_dir / "blackbox", flush_s=1.0) if cfg.blackbox.enabled else None
+    loop = ControlLoop(
+        cfg, bus, bus, client, lambda: clock_ns[0], blackbox=blackbox, fc_name="sim (in process)"
+    )
     period_ns = round(1e9 / cfg.control.rate_hz)
     next_ctrl_ns = T0_NS
     pending: collections.deque[tuple[int, Load]] = collections.deque()
-    load: ci.LoadSample | None = None
-    commands: list[ci.Command] = []
     meta = run_meta(
         scenario,
         cfg,
         world,
-        driver=f"fast ({vision} vision, simulated clock, in-process controller_step)",
+        driver=f"fast ({vision} vision, simulated clock, in-process ControlLoop)",
     )
-    if scfg.estimate is not None:
-        meta["swing_fallback"] = scfg.estimate.describe()
+    if loop.step_cfg.estimate is not None:
+        meta["swing_fallback"] = loop.step_cfg.estimate.describe()
     counts = collections.Counter[str]()
 
     def see(req: dict[str, Any]) -> Load:
@@ -164,7 +179,6 @@ def run_fast(
         )
 
     def control_tick(now_ns: int) -> None:
-        nonlocal cstate, load
         while pending and pending[0][0] <= now_ns:
             rx_ns, msg = pending.popleft()
             sw = msg.swing_rad or (math.nan, math.nan)
@@ -179,41 +193,14 @@ def run_fast(
                     "latency_ms": msg.latency_ms,
                 }
             )
-            try:
-                load = ci.parse_load(msg, rx_ns)
-            except ci.InputError as exc:
-                counts[exc.reason] += 1
-        pose = None
-        if bus.pose is not None:
-            pose = ci.parse_pose(bus.pose[1], bus.pose[0])
-        state, _ = world.snapshot()
-        inputs = cs.Inputs(
-            pose=pose,
-            load=load,
-            attitude=world.measured_attitude(state),
-            commands=tuple(commands),
-            link_ok=True,
-        )
-        commands.clear()
-        cstate, out = cs.controller_step(cstate, inputs, scfg, now_ns)
-        if blackbox is not None:
-            load_ned = load.load_ned if load is not None else None
-            blackbox.write(make_row(now_ns, out, cstate.pose, inputs.attitude, load_ned))
-        for r in out.rejects:
-            counts[r] += 1
-        top = max(out.aux) if out.aux else 4
-        aux = tuple(out.aux.get(ch, 1000) for ch in range(5, top + 1))
-        rc = RcCommand(
-            out.sticks.roll_us, out.sticks.pitch_us, out.sticks.yaw_us, out.sticks.throttle_us, aux
-        )
-        link.feed(request_bytes(Cmd.SET_RAW_RC, SetRawRc.from_rc(rc, cfg.control.rcmap).encode()))
+            bus.deliver("load", rx_ns, msg)
+        out = loop.tick(now_ns)
         counts[f"mode_{out.mode}"] += 1
 
     def advance() -> None:
         nonlocal next_ctrl_ns
         world.tick()
         clock_ns[0] = world.host_ns(world.state.t_s)
-        link.poll()  # RC frames queued for the FC's serial task take effect at its runs
         for req in captures:
             pending.append((req["t_capture_ns"] + latency_ns, see(req)))
         captures.clear()
@@ -224,7 +211,7 @@ def run_fast(
         status.show(
             f"[{scenario.name} fast] t={s.t_s:5.1f}s phase={world.controls.phase:<9} "
             f"swing={math.degrees(math.atan2(math.hypot(*s.load_vector[:2]), s.load_vector[2])):5.1f}° "
-            f"mode={cstate.mode} fc={'ARMED' if world.armed else 'disarmed'}"
+            f"mode={loop.state.mode} fc={'ARMED' if world.armed else 'disarmed'}"
         )
 
     steps = scenarios.script(scenario, world.start_ned_m, cfg.control.traj_lead_in_s)
@@ -237,8 +224,8 @@ def run_fast(
             if isinstance(action, scenarios.Put):
                 try:
                     msg = topics.message(action.topic, action.fields)
-                    commands.append(ci.COMMAND_PARSERS[action.topic](msg))
-                except (ci.InputError, topics.MessageError) as exc:
+                    bus.commands[action.topic].append((clock_ns[0], msg))
+                except topics.MessageError as exc:
                     counts[exc.reason] += 1
             elif isinstance(action, scenarios.WaitUntil):
                 deadline = world.t_s + action.timeout_s
@@ -267,7 +254,10 @@ def run_fast(
         track_log.close()
         if blackbox is not None:
             blackbox.close()
-        meta["counters"] = {**world.counters.__dict__, "controller": dict(counts)}
+        meta["counters"] = {
+            **world.counters.__dict__,
+            "controller": {**loop.counters.values, **counts},
+        }
         meta["slack_steps"] = world.counters.slack_steps
         (out_dir / "scenario.json").write_text(json.dumps(meta, indent=2, default=str) + "\n")
     return report.scenario_figures(out_dir)

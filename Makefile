@@ -33,6 +33,7 @@ bench: $(STAMP)
 # Regenerate the generated test references: recorded-frame replays, config/reference.yaml.
 golden: $(STAMP)
 	$(BIN)/python -m loadcam.tools.update_golden
+	$(BIN)/python -m loadcam.tools.wire_golden
 	$(BIN)/python -m loadcam.tools.config_reference
 
 clean:

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 from loadcam import schema
+from loadcam.bus import topics
 from loadcam.config import Config
 from loadcam.control import inputs as inp
 from loadcam.control.blackbox import BlackBox, make_row
@@ -73,6 +74,50 @@ class FcLink(Protocol):
     def altitude(self) -> msp.Altitude: ...
     def read_many(self, commands: Iterable[int]) -> dict[int, bytes]: ...
     def set_raw_rc(self, rc: msp.RcCommand) -> None: ...
+
+
+class MemoryPorts:
+    """In-memory bus ports (``sim --fast``, tests): streams and commands handed in, every
+    message sent checked by the encoder and kept as the newest per topic (``sent``). A
+    topic in ``loopback`` that is published (the simulator's pose) is also delivered."""
+
+    def __init__(self, loopback: tuple[str, ...] = ()) -> None:
+        self.loopback = loopback
+        self.sent: dict[str, Any] = {}
+        self._streams: dict[str, tuple[int, Any]] = {}
+        self._fresh: set[str] = set()
+        self._commands: dict[str, list[tuple[int, Any]]] = {}
+
+    def deliver(self, topic: str, rx_ns: int, msg: Any) -> None:
+        """A stream message (pose, load, manual) arriving at ``rx_ns``."""
+        self._streams[topic] = (rx_ns, msg)
+        self._fresh.add(topic)
+
+    def command(self, topic: str, rx_ns: int, msg: Any) -> None:
+        self._commands.setdefault(topic, []).append((rx_ns, msg))
+
+    def newest(self, topic: str) -> tuple[int, Any] | None:
+        if topic not in self._fresh:
+            return None
+        self._fresh.discard(topic)
+        return self._streams[topic]
+
+    def drain(self, topic: str) -> list[tuple[int, Any]]:
+        return self._commands.pop(topic, [])
+
+    def publish(self, topic: str, msg: Any, t_ns: int | None = None) -> str:
+        try:
+            typed = topics.message(topic, msg) if isinstance(msg, dict) else msg
+            topics.encode(topic, typed, t_ns=t_ns)  # what the bus would refuse, refused here
+        except topics.MessageError as exc:
+            return str(exc)
+        self.sent[topic] = typed
+        if topic in self.loopback and t_ns is not None:
+            self.deliver(topic, t_ns, typed)
+        return ""
+
+    def put_raw(self, topic: str, payload: bytes, attachment: bytes | None = None) -> None:
+        self.sent[topic] = payload
 
 
 @dataclass

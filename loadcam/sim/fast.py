@@ -35,11 +35,11 @@ import numpy as np
 from loadcam.bus import topics
 from loadcam.config import Config
 from loadcam.control.blackbox import BlackBox
-from loadcam.control.loop import ControlLoop
+from loadcam.control.loop import ControlLoop, MemoryPorts
 from loadcam.msp.client import MspClient
 from loadcam.msp.simfc import SimFlightController
 from loadcam.msp.transport import SimTransport
-from loadcam.schema import Load, Message
+from loadcam.schema import Load
 from loadcam.sim import report, scenarios
 from loadcam.sim.physics import swing_angles
 from loadcam.sim.runner import SimError, StatusLine, run_meta
@@ -49,43 +49,6 @@ from loadcam.sim.world import World
 T0_NS = 1_000_000_000_000  # simulated CLOCK_MONOTONIC at t = 0 (any positive origin)
 MODEL_NOISE_RAD = math.radians(0.3)
 VISIONS = ("model", "render")
-
-
-class _LocalPorts:
-    """The bus inside one process: the world's pose and the tracker's loads in, the
-    scenario's commands queued, the loop's messages encoded (checked) and dropped."""
-
-    def __init__(self) -> None:
-        self.streams: dict[str, tuple[int, Any]] = {}
-        self._fresh: set[str] = set()
-        self.commands: dict[str, list[tuple[int, Any]]] = collections.defaultdict(list)
-
-    def deliver(self, topic: str, rx_ns: int, msg: Any) -> None:
-        self.streams[topic] = (rx_ns, msg)
-        self._fresh.add(topic)
-
-    # the world's side (World publishes the pose and truth here)
-    def publish(self, topic: str, fields: Message | dict[str, Any], t_ns: int | None = None) -> str:
-        msg = topics.message(topic, fields) if isinstance(fields, dict) else fields
-        if topic == "vehicle/pose" and t_ns is not None:
-            self.deliver(topic, t_ns, msg)
-        else:
-            topics.encode(topic, msg, t_ns=t_ns)
-        return ""
-
-    def put_raw(self, topic: str, payload: bytes, attachment: bytes | None = None) -> None:
-        return None
-
-    # the loop's side (LoopInputs)
-    def newest(self, topic: str) -> tuple[int, Any] | None:
-        if topic not in self._fresh:
-            return None
-        self._fresh.discard(topic)
-        return self.streams[topic]
-
-    def drain(self, topic: str) -> list[tuple[int, Any]]:
-        out, self.commands[topic] = self.commands[topic], []
-        return out
 
 
 def run_fast(
@@ -106,7 +69,7 @@ def run_fast(
     # Answers at once (no fc.sim_serial_rate_hz): the MSP client waits on the host clock,
     # and the simulated clock stands still inside a tick.
     fc = SimFlightController(rcmap=cfg.control.rcmap, clock=lambda: clock_ns[0] / 1e9)
-    bus = _LocalPorts()
+    bus = MemoryPorts(loopback=("vehicle/pose",))
     captures: list[dict[str, Any]] = []
     truth_log = report.CsvLog(out_dir / "truth.csv", report.TRUTH_COLUMNS)
     track_log = report.CsvLog(out_dir / "track.csv", report.TRACK_COLUMNS)
@@ -224,7 +187,7 @@ def run_fast(
             if isinstance(action, scenarios.Put):
                 try:
                     msg = topics.message(action.topic, action.fields)
-                    bus.commands[action.topic].append((clock_ns[0], msg))
+                    bus.command(action.topic, clock_ns[0], msg)
                 except topics.MessageError as exc:
                     counts[exc.reason] += 1
             elif isinstance(action, scenarios.WaitUntil):

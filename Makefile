@@ -34,6 +34,7 @@ bench: $(STAMP)
 golden: $(STAMP)
 	$(BIN)/python -m loadcam.tools.update_golden
 	$(BIN)/python -m loadcam.tools.wire_golden
+	$(BIN)/python -m loadcam.tools.control_golden
 	$(BIN)/python -m loadcam.tools.config_reference
 
 clean:

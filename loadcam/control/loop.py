@@ -15,6 +15,8 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
+import msgspec
+
 from loadcam import schema
 from loadcam.bus import topics
 from loadcam.config import Config
@@ -111,6 +113,8 @@ class MemoryPorts:
             topics.encode(topic, typed, t_ns=t_ns)  # what the bus would refuse, refused here
         except topics.MessageError as exc:
             return str(exc)
+        if t_ns is not None and isinstance(typed, schema.Message):
+            typed = msgspec.structs.replace(typed, t_ns=t_ns)  # as a receiver decodes it
         self.sent[topic] = typed
         if topic in self.loopback and t_ns is not None:
             self.deliver(topic, t_ns, typed)

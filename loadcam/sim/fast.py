@@ -28,14 +28,16 @@ import collections
 import json
 import math
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
+import msgspec
 import numpy as np
 
 from loadcam.bus import topics
 from loadcam.config import Config
 from loadcam.control.blackbox import BlackBox
 from loadcam.control.loop import ControlLoop, MemoryPorts
+from loadcam.control.recording import Recorder
 from loadcam.msp.client import MspClient
 from loadcam.msp.simfc import SimFlightController
 from loadcam.msp.transport import SimTransport
@@ -58,9 +60,11 @@ def run_fast(
     *,
     vision: str = "model",
     status: StatusLine | None = None,
+    record: IO[str] | None = None,
 ) -> dict[str, Any]:
     """Run ``scenario`` on the simulated clock (module docstring); returns its figures,
-    recomputed from the logs written to ``out_dir``."""
+    recomputed from the logs written to ``out_dir``. ``record``: write what the control
+    loop reads and sends there (:mod:`loadcam.control.recording`)."""
     if vision not in VISIONS:
         raise ValueError(f"vision must be one of {', '.join(VISIONS)}, got {vision!r}")
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -92,8 +96,15 @@ def run_fast(
     )  # fmt: skip
     # the controller's own black box, as the real-time runner's controller writes it
     blackbox = BlackBox(out_dir / "blackbox", flush_s=1.0) if cfg.blackbox.enabled else None
+    rec = None if record is None else Recorder(bus, client, record)
     loop = ControlLoop(
-        cfg, bus, bus, client, lambda: clock_ns[0], blackbox=blackbox, fc_name="sim (in process)"
+        cfg,
+        bus if rec is None else rec.inputs,
+        bus,
+        client if rec is None else rec.fc,
+        lambda: clock_ns[0],
+        blackbox=blackbox,
+        fc_name="sim (in process)",
     )
     period_ns = round(1e9 / cfg.control.rate_hz)
     next_ctrl_ns = T0_NS
@@ -156,8 +167,10 @@ def run_fast(
                     "latency_ms": msg.latency_ms,
                 }
             )
-            bus.deliver("load", rx_ns, msg)
+            bus.deliver("load", rx_ns, msgspec.structs.replace(msg, t_ns=rx_ns))
         out = loop.tick(now_ns)
+        if rec is not None:
+            rec.end_tick(now_ns)
         counts[f"mode_{out.mode}"] += 1
 
     def advance() -> None:
@@ -186,7 +199,7 @@ def run_fast(
         while True:
             if isinstance(action, scenarios.Put):
                 try:
-                    msg = topics.message(action.topic, action.fields)
+                    msg = topics.message(action.topic, {**action.fields, "t_ns": clock_ns[0]})
                     bus.command(action.topic, clock_ns[0], msg)
                 except topics.MessageError as exc:
                     counts[exc.reason] += 1

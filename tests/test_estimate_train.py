@@ -11,8 +11,10 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import free_port
 
-from loadcam.config import Config, from_dict
+from loadcam.bus.session import Bus, open_session
+from loadcam.config import BusConfig, Config, from_dict
 from loadcam.estimate import evaluate, model
 from loadcam.sim import report, scenarios
 from loadcam.sim.fast import run_fast
@@ -115,3 +117,45 @@ def test_train_errors_are_one_line(logs: Path, tmp_path: Path) -> None:
         assert len(lines) == 1 and message in lines[0], (args, proc.stderr)
     assert not (tmp_path / "m.npz").exists()
     assert loadcam("train", "--help").returncode == 0
+
+
+def test_the_controller_process_refuses_a_corrupt_model_and_runs(tmp_path: Path) -> None:
+    """``loadcam control`` over a real bus: the reason on its log, the loop running, and
+    ``control/state`` saying where the swing estimate comes from."""
+    bad = tmp_path / "swing.npz"
+    bad.write_bytes(b"PK\x03\x04 truncated")
+    port = free_port()
+    cfg = tmp_path / "vehicle.yaml"
+    cfg.write_text(
+        json.dumps(
+            {
+                "vehicle": {"id": "esttest"},
+                "bus": {"listen": [f"tcp/127.0.0.1:{port}"], "connect": []},
+                "estimate": {"model": str(bad)},
+            }
+        )
+    )
+    session = open_session(BusConfig(), listen=[], connect=[f"tcp/127.0.0.1:{port}"])
+    bus = Bus(session, "esttest")
+    states = bus.queue("control/state", maxsize=1024)
+    try:
+        proc = loadcam(
+            "control",
+            "--config",
+            str(cfg),
+            "--fc",
+            "sim",
+            "--duration",
+            "4",
+            "--no-blackbox",
+            timeout=120,
+        )
+        seen = [m.msg for m in states.drain() if m.msg is not None]
+    finally:
+        session.close()
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    log = proc.stdout + proc.stderr
+    assert f"model refused: {bad}: not a readable model file" in log, log
+    assert "camera-free swing fallback: physics predictor" in log
+    assert seen, "no control/state on the bus"
+    assert all(s.swing_source == "none" for s in seen)  # no load, no vision, no anchor yet

@@ -158,6 +158,7 @@ sim:
   gust_tau_s: 2.0  # [0.05..60.0] gust correlation time
   pose_rate_hz: 100.0  # [20.0..1000.0] vehicle/pose (mocap-like) rate
   pose_noise_m: 0.002  # [0.0..1.0] vehicle/pose position noise std
+  pose_vel_noise_m_s: 0.0  # [0.0..5.0] vehicle/pose velocity noise std (0: the true velocity)
   attitude_noise_deg: 0.1  # [0.0..10.0] FC attitude noise std
   truth_rate_hz: 100.0  # [1.0..1000.0] sim/truth rate
   jpeg_quality: 90  # [10..100] camera/frame JPEG quality

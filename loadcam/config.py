@@ -461,6 +461,9 @@ class SimConfig:
     gust_tau_s: float = key(2.0, lo=0.05, hi=60.0, doc="gust correlation time")
     pose_rate_hz: float = key(100.0, lo=20.0, hi=1000.0, doc="vehicle/pose (mocap-like) rate")
     pose_noise_m: float = key(0.002, lo=0.0, hi=1.0, doc="vehicle/pose position noise std")
+    pose_vel_noise_m_s: float = key(
+        0.0, lo=0.0, hi=5.0, doc="vehicle/pose velocity noise std (0: the true velocity)"
+    )
     attitude_noise_deg: float = key(0.1, lo=0.0, hi=10.0, doc="FC attitude noise std")
     truth_rate_hz: float = key(100.0, lo=1.0, hi=1000.0, doc="sim/truth rate")
     jpeg_quality: int = key(90, lo=10, hi=100, doc="camera/frame JPEG quality")

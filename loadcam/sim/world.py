@@ -355,11 +355,14 @@ class World:
         pos = state.vehicle_pos
         if noise > 0:
             pos = pos + self._rng.normal(0.0, noise, 3)
+        vel = state.vehicle_vel
+        if self.cfg.sim.pose_vel_noise_m_s > 0:
+            vel = vel + self._rng.normal(0.0, self.cfg.sim.pose_vel_noise_m_s, 3)
         self.bus.publish(
             "vehicle/pose",
             {
                 "pos_ned_m": [float(v) for v in pos],
-                "vel_ned_m_s": [float(v) for v in state.vehicle_vel],
+                "vel_ned_m_s": [float(v) for v in vel],
                 "yaw_rad": state.attitude[2],
                 "source": "sim",
             },

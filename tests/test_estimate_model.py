@@ -152,6 +152,7 @@ def test_a_flipped_byte_inside_the_file_is_refused(tmp_path: Path) -> None:
         ({"rate_hz": 250.0}, "rate_hz"),
         ({"load_mass_kg": 0.3}, "load_mass_kg"),
         ({"max_angle_deg": 45.0}, "max_angle_deg"),
+        ({"accel_filter_s": 0.05}, "accel_filter_s"),
     ],
 )
 def test_a_model_for_another_vehicle_is_refused(tmp_path: Path, change, reason) -> None:

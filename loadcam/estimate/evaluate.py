@@ -44,6 +44,9 @@ ESTIMATORS: dict[str, tuple[str, str]] = {
 }
 TARGET_WINDOW_S = 10
 TARGET_SWING_RATIO = 0.6  # "cuts the figure-of-eight RMS swing by >= 40 %"
+# the estimate flown must cover the window but its first steps, where the vision filter's
+# estimate of the last frames is still fresh (the stream is stale after 3 frames)
+TARGET_COVERAGE = 0.95
 
 
 def _num(row: Mapping[str, str], col: str) -> float:
@@ -173,7 +176,9 @@ def targets(camera_off: Mapping[str, Any]) -> list[dict[str, Any]]:
                     f"{used.get('coverage', 0):.0%})",
                     "value": [round(mx, 5), round(my, 5)],
                     "want": f"< {rtrl[0]}, < {rtrl[1]} m^2 (thesis RTRL)",
-                    "met": mx < rtrl[0] and my < rtrl[1] and used.get("coverage", 0) >= 0.99,
+                    "met": mx < rtrl[0]
+                    and my < rtrl[1]
+                    and used.get("coverage", 0) >= TARGET_COVERAGE,
                 }
             )
         ratio = fig.get("swing_ratio_manoeuvre")
@@ -203,7 +208,7 @@ def format_lines(camera_off: Mapping[str, Any]) -> list[str]:
     def mse(d: Mapping[str, Any]) -> str:
         if not d or d.get("mse_x_m2") is None:
             return "n/a"
-        return f"{d['mse_x_m2']:.4f}/{d['mse_y_m2']:.4f} ({d['coverage']:.0%})"
+        return f"{d['mse_x_m2']:.2g}/{d['mse_y_m2']:.2g} ({d['coverage']:.0%})"
 
     for name, f in camera_off.items():
         ratio = f.get("swing_ratio_manoeuvre")

@@ -6,7 +6,7 @@ Format (``docs/estimate.md``): a numpy ``.npz`` archive (a zip of ``.npy`` array
 
 * ``meta``: one JSON string: ``format`` = ``"loadcam-swing-model"``, ``version`` (1), what
   the model was trained for (``cable_length_m``, ``rate_hz``, ``max_angle_deg``,
-  ``hover_throttle_us``, ``load_mass_kg``, ``mass_kg``), ``features`` and ``outputs`` (names,
+  ``hover_throttle_us``, ``load_mass_kg``, ``mass_kg``, ``accel_filter_s``), ``features`` and ``outputs`` (names,
   in order), the reservoir's ``leak``, ``validation_rmse_rad`` (per output, on held-out runs),
   ``physics_error_rate_rad_s``, ``trained_on`` (log files), ``created_utc``, and ``sha256``:
   the digest of every array below in a fixed order;
@@ -16,7 +16,7 @@ Format (``docs/estimate.md``): a numpy ``.npz`` archive (a zip of ``.npy`` array
 :func:`load` refuses, with a one-line reason (:class:`ModelError`), a file that is not a
 model, is truncated or altered (the zip's CRC, the digest), has another version, other
 features or shapes, or was trained for another vehicle (cable length, control rate, stick
-scale, load or vehicle mass beyond ``MATCH_TOLERANCE``). The controller then runs without it.
+scale, the inputs' acceleration filter; load or vehicle mass beyond ``MATCH_TOLERANCE``). The controller then runs without it.
 """
 
 from __future__ import annotations
@@ -46,6 +46,7 @@ MATCHED = (
     "hover_throttle_us",
     "load_mass_kg",
     "mass_kg",
+    "accel_filter_s",
 )
 
 
@@ -63,6 +64,7 @@ class Vehicle:
     hover_throttle_us: float
     load_mass_kg: float
     mass_kg: float
+    accel_filter_s: float = 0.0  # the inputs' acceleration filter (estimate.accel_filter_s)
 
     @classmethod
     def from_config(cls, cfg: Any) -> Vehicle:
@@ -74,6 +76,7 @@ class Vehicle:
             c.hover_throttle_us,
             cfg.load.mass_kg,
             c.mass_kg,
+            cfg.estimate.accel_filter_s,
         )
 
 
@@ -190,7 +193,10 @@ def load(path: str | Path, vehicle: Vehicle | None = None) -> SwingModel:
     if np.any(arrays["z_scale"] <= 0):
         raise ModelError(f"{p}: z_scale must be > 0")
     try:
-        trained = Vehicle(**{k: float(meta[k]) for k in MATCHED})
+        # accel_filter_s joined version 1 later: a file without it was trained unfiltered
+        trained = Vehicle(
+            **{k: float(meta.get(k, 0.0) if k == "accel_filter_s" else meta[k]) for k in MATCHED}
+        )
         leak = float(meta["leak"])
         rmse = tuple(float(v) for v in meta["validation_rmse_rad"])
         rate = float(meta["physics_error_rate_rad_s"])
@@ -220,7 +226,7 @@ def load(path: str | Path, vehicle: Vehicle | None = None) -> SwingModel:
 
 def mismatch(trained: Vehicle, actual: Vehicle) -> str:
     """Why a model trained for ``trained`` does not fit ``actual`` ("" when it does)."""
-    exact = ("rate_hz", "max_angle_deg", "hover_throttle_us")
+    exact = ("rate_hz", "max_angle_deg", "hover_throttle_us", "accel_filter_s")
     for k in MATCHED:
         a, b = getattr(trained, k), getattr(actual, k)
         if k in exact:

@@ -111,6 +111,7 @@ def load_run(files: list[Path], vehicle: Vehicle, min_height_m: float) -> Run:
             max_angle,
             vehicle.hover_throttle_us,
             (vehicle.mass_kg - vehicle.load_mass_kg, vehicle.load_mass_kg),
+            vehicle.accel_filter_s,
         )
         inputs[i], acc[i] = u, fs.acc
         rc = tuple(number(r, c) for c in ("rc_roll", "rc_pitch", "rc_throttle"))

@@ -35,6 +35,7 @@ golden: $(STAMP)
 	$(BIN)/python -m loadcam.tools.update_golden
 	$(BIN)/python -m loadcam.tools.wire_golden
 	$(BIN)/python -m loadcam.tools.control_golden
+	$(BIN)/python -m loadcam.tools.sim_golden
 	$(BIN)/python -m loadcam.tools.config_reference
 
 clean:

@@ -131,3 +131,20 @@ def test_ctrl_c_tears_the_children_down(tmp_path: Path) -> None:
     assert left == []
     meta = json.loads((out / "step" / "scenario.json").read_text())
     assert set(meta["exit_codes"]) == {"track", "control"}
+
+
+def test_fast_figures_match_the_golden() -> None:
+    """The seeded --fast figures, to a tight tolerance (``make golden`` rewrites them when
+    the controller or the simulator changes on purpose)."""
+    from loadcam.tools.sim_golden import GOLDEN, figures
+
+    want = json.loads(GOLDEN.read_text())
+    got = figures()
+    assert set(got) == set(want)
+    for name, figs in want.items():
+        for key, value in figs.items():
+            assert got[name][key] == pytest.approx(value, rel=1e-6, abs=1e-9), (
+                f"{name}.{key}: {got[name][key]} != golden {value} (intended? make golden)"
+            )
+    # and what the figures mean: swing-free control cuts the residual swing
+    assert got["step"]["residual_swing_deg"] < 0.2 * got["step_no_swing_free"]["residual_swing_deg"]

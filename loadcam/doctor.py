@@ -551,8 +551,7 @@ def _cert_expiry_check(path: Path, name: str) -> Check | None:
 
 
 def check_security(cfg: Config) -> list[Check]:
-    from loadcam.bus.security import SecurityError, gateway_data
-    from loadcam.keys import KeySet
+    from loadcam.bus.security import KeySet, SecurityError, gateway_data
 
     sec = cfg.security
     if not sec.keys_dir:

@@ -24,9 +24,10 @@ import secrets
 import shutil
 import subprocess
 import tempfile
-from dataclasses import dataclass
 from pathlib import Path
 
+from loadcam.bus import security
+from loadcam.bus.security import KeySet as KeySet  # re-exported: it lives with its user
 from loadcam.config import VEHICLE_ID_RE
 from loadcam.errors import CliError
 
@@ -48,53 +49,6 @@ FILES = (
 
 class KeysError(RuntimeError):
     """Key generation failed; the message says why (openssl missing, files exist...)."""
-
-
-@dataclass(frozen=True)
-class KeySet:
-    """Paths of one vehicle's generated key material."""
-
-    dir: Path
-    vehicle_id: str
-
-    @property
-    def ca(self) -> Path:
-        return self.dir / "ca.pem"
-
-    @property
-    def drone_cert(self) -> Path:
-        return self.dir / "drone.pem"
-
-    @property
-    def drone_key(self) -> Path:
-        return self.dir / "drone.key"
-
-    @property
-    def ground_cert(self) -> Path:
-        return self.dir / "ground.pem"
-
-    @property
-    def ground_key(self) -> Path:
-        return self.dir / "ground.key"
-
-    @property
-    def credentials(self) -> Path:
-        return self.dir / "credentials.txt"
-
-    @property
-    def ground_secret(self) -> Path:
-        return self.dir / "ground.secret"
-
-    def ground_password(self) -> str:
-        return self.ground_secret.read_text(encoding="utf-8").strip()
-
-    @property
-    def drone_cn(self) -> str:
-        return f"drone.{self.vehicle_id}"
-
-    @property
-    def ground_cn(self) -> str:
-        return f"ground.{self.vehicle_id}"
 
 
 def openssl_path() -> str:
@@ -215,8 +169,6 @@ def generate(
     os.chmod(ks.credentials, 0o600)
     ks.ground_secret.write_text(password + "\n", encoding="utf-8")
     os.chmod(ks.ground_secret, 0o600)
-
-    from loadcam.bus import security
 
     host = hosts[0] if hosts else "127.0.0.1"
     port = drone_listen.rsplit(":", 1)[-1]

@@ -34,6 +34,7 @@ import signal
 import sys
 import threading
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -55,6 +56,53 @@ ALL_MESSAGES = (
 )
 # A router connects out to the peers it hears of (gossip), so it meets every local process.
 _GATEWAY_AUTOCONNECT = {"router": ["peer"], "peer": ["router", "peer"]}
+
+
+@dataclass(frozen=True)
+class KeySet:
+    """Paths of one vehicle's generated key material."""
+
+    dir: Path
+    vehicle_id: str
+
+    @property
+    def ca(self) -> Path:
+        return self.dir / "ca.pem"
+
+    @property
+    def drone_cert(self) -> Path:
+        return self.dir / "drone.pem"
+
+    @property
+    def drone_key(self) -> Path:
+        return self.dir / "drone.key"
+
+    @property
+    def ground_cert(self) -> Path:
+        return self.dir / "ground.pem"
+
+    @property
+    def ground_key(self) -> Path:
+        return self.dir / "ground.key"
+
+    @property
+    def credentials(self) -> Path:
+        return self.dir / "credentials.txt"
+
+    @property
+    def ground_secret(self) -> Path:
+        return self.dir / "ground.secret"
+
+    def ground_password(self) -> str:
+        return self.ground_secret.read_text(encoding="utf-8").strip()
+
+    @property
+    def drone_cn(self) -> str:
+        return f"drone.{self.vehicle_id}"
+
+    @property
+    def ground_cn(self) -> str:
+        return f"ground.{self.vehicle_id}"
 
 
 class SecurityError(ConfigError):
@@ -156,7 +204,7 @@ def drone_config(
     ground_user: str = "ground",
     mtls: bool = True,
 ) -> dict[str, Any]:
-    """The gateway's Zenoh config (plain data) for the key set ``ks`` (a ``loadcam.keys.KeySet``)."""
+    """The gateway's Zenoh config (plain data) for the key set ``ks``."""
     local = [local_listen] if isinstance(local_listen, str) else list(local_listen)
     for ep in local:
         if not ep.startswith("tcp/"):
@@ -236,8 +284,6 @@ def zenoh_config(data: dict[str, Any]) -> Any:
 
 def gateway_data(cfg: Config) -> dict[str, Any]:
     """The gateway's Zenoh config from a vehicle config (``security`` + ``bus.listen``)."""
-    from loadcam.keys import KeySet
-
     sec = cfg.security
     if not sec.keys_dir:
         raise SecurityError(

@@ -163,6 +163,14 @@ sim:
   truth_rate_hz: 100.0  # [1.0..1000.0] sim/truth rate
   jpeg_quality: 90  # [10..100] camera/frame JPEG quality
   seed: 1  # [0..2147483647] noise and gust seed
+  airframe:  # rigid-body QUADX for --fc betaflight-sitl
+    inertia_kg_m2: [0.006, 0.006, 0.011]  # [1e-05..10.0] principal moments of inertia about body x, y, z
+    arm_length_m: 0.225  # [0.03..2.0] centre to motor axis (450 mm frame)
+    thrust_curve_expo: 0.7  # [0.0..1.0] motor thrust T_max*(k u^2 + (1-k) u) of command u: k
+    yaw_torque_per_thrust_m: 0.016  # [0.0..0.2] rotor drag torque per newton of thrust (yaw authority)
+    rate_damping_n_m_s: 0.0  # [0.0..1.0] aerodynamic damping of the body rates, N m per rad/s
+    roll_pitch_rate_deg_s: 200.0  # [10.0..2000.0] firmware roll/pitch rate at full stick (linear curve)
+    pid_profile: "quad450"  # [default | quad450] PID profile in the generated config: Betaflight's defaults, or quad450 (yaw P 135)
 security:
   keys_dir: ""  # folder written by `loadcam keys` (CA, certificates, credentials)
   ground_listen: "tls/0.0.0.0:7448"  # the gateway's TLS endpoint for the ground laptop

@@ -434,6 +434,39 @@ class BlackboxConfig:
 
 
 @dataclass(frozen=True)
+class AirframeConfig:
+    """The rigid-body QUADX flown by ``loadcam sim --fc betaflight-sitl`` (loadcam/sim/quadx.py).
+    Mass is control.mass_kg - load.mass_kg, thrust sim.max_thrust_to_weight, motor lag
+    sim.motor_time_constant_s; defaults: the thesis' 0.84 kg quadrotor on a 450 mm frame."""
+
+    inertia_kg_m2: list[float] = key(
+        factory=lambda: [0.006, 0.006, 0.011],
+        lo=1e-5,
+        hi=10.0,
+        length=3,
+        doc="principal moments of inertia about body x, y, z",
+    )
+    arm_length_m: float = key(0.225, lo=0.03, hi=2.0, doc="centre to motor axis (450 mm frame)")
+    thrust_curve_expo: float = key(
+        0.7, lo=0.0, hi=1.0, doc="motor thrust T_max*(k u^2 + (1-k) u) of command u: k"
+    )
+    yaw_torque_per_thrust_m: float = key(
+        0.016, lo=0.0, hi=0.2, doc="rotor drag torque per newton of thrust (yaw authority)"
+    )
+    rate_damping_n_m_s: float = key(
+        0.0, lo=0.0, hi=1.0, doc="aerodynamic damping of the body rates, N m per rad/s"
+    )
+    roll_pitch_rate_deg_s: float = key(
+        200.0, lo=10.0, hi=2000.0, doc="firmware roll/pitch rate at full stick (linear curve)"
+    )
+    pid_profile: str = key(
+        "quad450",
+        choices=("default", "quad450"),
+        doc="PID profile in the generated config: Betaflight's defaults, or quad450 (yaw P 135)",
+    )
+
+
+@dataclass(frozen=True)
 class SimConfig:
     physics_hz: float = key(500.0, lo=100.0, hi=5000.0, doc="simulator RK4 step rate")
     start_ned_m: list[float] = key(
@@ -468,6 +501,9 @@ class SimConfig:
     truth_rate_hz: float = key(100.0, lo=1.0, hi=1000.0, doc="sim/truth rate")
     jpeg_quality: int = key(90, lo=10, hi=100, doc="camera/frame JPEG quality")
     seed: int = key(1, lo=0, hi=2**31 - 1, doc="noise and gust seed")
+    airframe: AirframeConfig = key(
+        factory=AirframeConfig, doc="rigid-body QUADX for --fc betaflight-sitl"
+    )
 
 
 @dataclass(frozen=True)

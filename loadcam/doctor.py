@@ -40,7 +40,7 @@ LEVELS = ("OK", "WARN", "FAIL")
 # Stick values of the receiver probe: distinct, so a permuted channel order is recognisable;
 # a few µs from centre, throttle at minimum, AUX low: harmless on a disarmed FC.
 PROBE_RC_US = (1511, 1489, 1522, 1000)
-PROBE_S = 0.3
+PROBE_S = 0.8  # Betaflight clears RXLOSS ~0.5 s after valid RC starts (measured, SITL)
 PROBE_HZ = 50.0
 LEVEL_LIMIT_DEG = 25.0
 
@@ -54,7 +54,8 @@ ARMING_FIXES: dict[str, str] = {
     "RUNAWAY": "runaway takeoff prevention tripped: disarm and re-arm",
     "CRASH": "crash detected: disarm and re-arm",
     "THROTTLE": "throttle is not low",
-    "ANGLE": f"the vehicle is not level (> {LEVEL_LIMIT_DEG:.0f}°): set it down flat",
+    "ANGLE": f"the vehicle is not level (> {LEVEL_LIMIT_DEG:.0f}°): set it down flat "
+    "(on a SITL: no FDM packets yet, so the accelerometer never updated)",
     "BOOTGRACE": "wait a few seconds after boot",
     "NOPREARM": "the PREARM switch is required and off",
     "LOAD": "the FC's CPU load is too high: lower the loop rates",
@@ -307,6 +308,23 @@ def _probe_receiver(client: Any, rcmap: str) -> Check:
     )
 
 
+def _fc_settings(client: Any, cfg: Config) -> list[Check]:
+    """Receiver mode, ANGLE on a driven AUX range, angle_limit, rates and the MSP rate
+    against the config (loadcam/msp/fcsettings.py); Betaflight only."""
+    from loadcam.msp import fcsettings
+
+    try:
+        variant = client.fc_variant().identifier
+    except Exception:
+        variant = "?"
+    if variant != "BTFL":
+        return [_warn("fc settings", f"not checked on {variant} (Betaflight's MSP layouts only)")]
+    found = fcsettings.read_settings(client)
+    return [
+        Check(name, level, msg, fix) for name, level, msg, fix in fcsettings.problems(found, cfg)
+    ]
+
+
 def check_fc(url: str, cfg: Config, timeout_s: float = 1.0) -> list[Check]:
     from loadcam.msp import MspClient, MspError, MspErrorReply, attitude_from_msp, parse_url
 
@@ -407,6 +425,7 @@ def check_fc(url: str, cfg: Config, timeout_s: float = 1.0) -> list[Check]:
                 else:
                     idle = f" (while no RC is streamed: {', '.join(names)})" if names else ""
                     out.append(_ok("arming", f"nothing but the RC link blocks arming{idle}"))
+        out.extend(_fc_settings(client, cfg))
         out.append(_probe_receiver(client, cfg.control.rcmap))
         if status is not None and status.arming_disable_names is not None:
             try:

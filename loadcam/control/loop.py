@@ -191,6 +191,8 @@ class ControlLoop:
         self.fc_armed: bool | None = None
         self.fc_arming_disabled: list[str] | None = None
         self.overruns = 0  # set by the caller that keeps the rate
+        self.max_rc_gap_ms = 0.0
+        self._last_rc_ns = 0
         self.pacer: LinkPacer | None = None  # the caller's, while it paces the loop to the link
         self.fps = 0.0
         self._pose: inp.PoseSample | None = None
@@ -331,6 +333,14 @@ class ControlLoop:
             self.link_ok = False
             return
         self.link_ok = True
+        # Gaps between acknowledged SET_RAW_RC frames: Betaflight flags RX loss ~150 ms
+        # after the last one (docs/fc-setup.md), so each gap over 100 ms is counted.
+        if self._last_rc_ns:
+            gap_ms = (now - self._last_rc_ns) / 1e6
+            self.max_rc_gap_ms = max(self.max_rc_gap_ms, gap_ms)
+            if gap_ms > 100.0:
+                self.counters.add("rc_gaps_over_100ms")
+        self._last_rc_ns = now
         if not was_ok:
             self.say(f"FC link up ({self.fc_name})")
         self.attitude = att = msp.attitude_from_msp(reply)
@@ -387,6 +397,7 @@ class ControlLoop:
                 **self.counters.values,
                 "loops": self.loops,
                 "overruns": self.overruns,
+                "max_rc_gap_ms": round(self.max_rc_gap_ms, 1),
                 "msp": self.fc.counters,
                 **(extra_counters or {}),
             },

@@ -141,6 +141,8 @@ class SimFlightController:
         fc_version: tuple[int, int, int] = (4, 5, 1),
         api_version: tuple[int, int] = (1, 46),
         msp_rate_hz: float = 0.0,
+        angle_limit_deg: int = 30,
+        yaw_rate_deg_s: int = 180,
     ) -> None:
         self._where = parse_rcmap(rcmap)
         if not 1 <= arm_aux <= MAX_RC_CHANNELS - 4:
@@ -160,6 +162,11 @@ class SimFlightController:
         if not (msp_rate_hz == 0.0 or 1.0 <= msp_rate_hz <= 10000.0):
             raise ValueError(f"msp_rate_hz must be 0 (unlimited) or 1..10000, got {msp_rate_hz}")
         self.msp_rate_hz = float(msp_rate_hz)
+        # The settings docs/fc-setup.md asks for, as MSP reports them (loadcam doctor reads
+        # them: loadcam/msp/fcsettings.py): RX_MSP, ARM and ANGLE on the arm AUX channel,
+        # angle_limit, linear ACTUAL rates, serial_update_rate_hz.
+        self.angle_limit_deg = angle_limit_deg
+        self.yaw_rate_deg_s = yaw_rate_deg_s
         # The arming-disable table of the emulated release (bit positions move between them).
         self.flag_table = arming_flag_table(api_version)
         self._bit = {
@@ -413,6 +420,9 @@ class SimFlightController:
                     return None
                 out += bytes((len(one),)) + one
             return bytes(out)
+        settings = self._settings_answer(command, payload)
+        if settings is not None:
+            return settings
         if command == Cmd.API_VERSION:
             return self.api_version.encode()
         if command == Cmd.FC_VARIANT:
@@ -469,6 +479,30 @@ class SimFlightController:
             gyro = tuple(_i16(w / GYRO_SCALE_2000DPS) for w in v.gyro_deg_s)
             return RawImu(acc, (gyro[0], gyro[1], gyro[2]), (0, 0, 0)).encode()
         self.counters["unknown_commands"] += 1
+        return None
+
+    def _settings_answer(self, command: int, payload: bytes) -> bytes | None:
+        """MSP_FEATURE_CONFIG, MODE_RANGES, PID_ADVANCED, RC_TUNING and MSP2_CLI_SETTING in
+        Betaflight's layouts (``msp.c``), for an FC set up as docs/fc-setup.md says."""
+        if command == 36:
+            return struct.pack("<I", 1 << 14)  # feature RX_MSP
+        if command == 34:
+            aux = self.arm_aux - 1
+            slots = bytes((0, aux, 32, 48, 1, aux, 0, 48))  # ARM 1700..2100, ANGLE 900..2100
+            return slots + bytes(4 * 18)
+        if command == 94:
+            return bytes(17) + bytes((max(0, min(255, self.angle_limit_deg)),)) + bytes(25)
+        if command == 111:
+            yaw = max(1, min(255, round(self.yaw_rate_deg_s / 10)))
+            head = bytes((20, 0, 20, 20, yaw, 0, 50, 0, 0, 0, 0, yaw, 20, 0, 0, 100))
+            return head + struct.pack("<3H", 1998, 1998, 1998) + bytes((3, 50))  # ACTUAL
+        if command == 0x3010:
+            name = payload.split(b"\0", 1)[0].decode("ascii", "replace")
+            rate = round(self.msp_rate_hz) if self.msp_rate_hz else 1000
+            values = {"serial_update_rate_hz": rate, "angle_limit": self.angle_limit_deg}
+            if name not in values:
+                return None
+            return f"{name} = {values[name]}".encode()
         return None
 
     def _gravity_body(self) -> tuple[float, float, float]:

@@ -78,6 +78,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--after-s", type=float, metavar="S", help="hold after the manoeuvre (>= 5 s)"
     )
+    parser.add_argument(
+        "--fc",
+        default="sim",
+        metavar="FC",
+        help="the flight controller that flies: sim (loadcam's angle-mode model, default) or "
+        "betaflight-sitl[:PATH] (the real firmware's SITL build: PATH or "
+        "$LOADCAM_BETAFLIGHT_SITL; real time only; loadcam/sim/sitl.py)",
+    )
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument(
         "--recompute",
@@ -120,6 +128,7 @@ def run_many(
     announce: Callable[[str], None] | None = None,
     fast: bool = False,
     vision: str = "model",
+    fc_spec: str = "sim",
 ) -> dict[str, Any]:
     """Run the named scenarios one after the other; returns the report (module docstring)."""
     from loadcam.sim import runner
@@ -140,7 +149,7 @@ def run_many(
             results[name] = run_fast(cfg, sc, out / name, vision=vision, status=status)
         else:
             results[name] = runner.run_scenario(
-                cfg, sc, out / name, status=status, announce=announce
+                cfg, sc, out / name, status=status, announce=announce, fc_spec=fc_spec
             )
     return build_report(cfg, names, out, results, plots=plots, fast=fast, vision=vision)
 
@@ -170,6 +179,7 @@ def build_report(
         "camera_latency_ms": cfg.camera.latency_ms,
         "out_dir": str(out),
         "driver": f"fast ({vision} vision, simulated clock)" if fast else "realtime (processes)",
+        "fc": _flown_by(out, names),
     }
     from loadcam.estimate import evaluate
     from loadcam.sim.scenarios import CAMERA_OFF_BASELINES
@@ -195,6 +205,26 @@ def build_report(
     return rep
 
 
+def _flown_by(out: Path, names: list[str]) -> str:
+    """Which flight controller flew the runs (from their scenario.json)."""
+    seen = set()
+    for name in names:
+        try:
+            fc = json.loads((out / name / "scenario.json").read_text(encoding="utf-8")).get("fc")
+        except (OSError, ValueError):
+            continue
+        if not isinstance(fc, dict):
+            seen.add("sim: loadcam's simulated FC (angle-mode model)")
+        elif fc.get("kind") == "betaflight-sitl":
+            seen.add(
+                f"betaflight-sitl: {fc.get('variant', '?')} {fc.get('fc_version', '?')} "
+                f"(MSP API {fc.get('api_version', '?')}), rigid-body QUADX"
+            )
+        else:
+            seen.add(f"sim: {fc.get('what', 'loadcam simulated FC')}")
+    return "; ".join(sorted(seen)) or "unknown"
+
+
 def _one(values: set[Any]) -> Any:
     """The value when all runs agree on it, else None."""
     return next(iter(values)) if len(values) == 1 else None
@@ -215,6 +245,12 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"--settle-s must be in 0..600, got {args.settle_s}")
     names = scenario_list(args.scenario)
     cfg = config_from_args(args)
+    if args.fc != "sim" and not args.fc.startswith("betaflight-sitl"):
+        raise CliError(f"--fc must be sim or betaflight-sitl[:PATH], got {args.fc!r}")
+    if args.fc != "sim" and args.fast:
+        raise CliError(
+            "--fc betaflight-sitl runs in real time only (the firmware keeps its own clock)"
+        )
     out = Path(args.out)
     if not args.recompute:
         try:
@@ -250,6 +286,7 @@ def run(args: argparse.Namespace) -> int:
             announce=lambda text: print(text, file=sys.stderr, flush=True),
             fast=args.fast,
             vision=args.vision,
+            fc_spec=args.fc,
         )
     except runner.SimError as exc:
         print(f"loadcam sim: {exc}", file=sys.stderr)

@@ -128,13 +128,17 @@ class Inputs:
     ``rc_us``: roll, pitch, yaw, throttle in µs, the flight controller's internal order
     (after rcmap). ``motors_on``: armed and not in failsafe. ``held``: the vehicle is held
     in place (a test stand or a hand before release): it does not move, the load swings
-    from it. ``load_force_ned_n``: an external push on the load."""
+    from it. ``load_force_ned_n``: an external push on the load. ``attitude_thrust``:
+    roll, pitch, yaw (rad) and total thrust (N) given by an outside rigid-body model
+    (:mod:`loadcam.sim.quadx`) and held over the step; the angle-mode model and the motor
+    lag are then bypassed and ``rc_us`` is not used."""
 
     rc_us: tuple[float, float, float, float] = (1500.0, 1500.0, 1500.0, 1000.0)
     motors_on: bool = False
     held: bool = False
     wind_ned_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
     load_force_ned_n: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    attitude_thrust: tuple[float, float, float, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -426,8 +430,16 @@ def step(
     """Advance one fixed RK4 step of ``dt`` seconds with the inputs held constant."""
     if not dt > 0:
         raise ValueError(f"dt must be > 0, got {dt}")
-    targets = fc_targets(inputs.rc_us, params, inputs.motors_on)
     x0 = state.x
+    if inputs.attitude_thrust is not None:  # an outside rigid body sets both for the step
+        roll, pitch, yaw, thrust = inputs.attitude_thrust
+        x0 = x0.copy()
+        x0[ATT] = (roll, pitch, yaw)
+        x0[ATT_RATE] = 0.0
+        x0[THRUST] = thrust
+        targets = (roll, pitch, 0.0, thrust)  # with zero rates: no attitude or thrust change
+    else:
+        targets = fc_targets(inputs.rc_us, params, inputs.motors_on)
     k1, lam, slack = _derivative(x0, targets, inputs, params)
     k2, _, _ = _derivative(x0 + 0.5 * dt * k1, targets, inputs, params, slack)
     k3, _, _ = _derivative(x0 + 0.5 * dt * k2, targets, inputs, params, slack)

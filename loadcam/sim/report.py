@@ -378,7 +378,8 @@ def _fmt(v: Any, unit: str = "") -> str:
 
 def format_report(report: Mapping[str, Any]) -> str:
     """The report as a few lines of text (what ``loadcam sim`` prints)."""
-    lines = [
+    lines = [f"flight controller: {report['fc']}"] if report.get("fc") else []
+    lines += [
         f"{'scenario':<22} {'sf':>3} {'peak':>7} {'resid5s':>8} {'settle':>7} {'rms':>6} "
         f"{'track':>7} {'est':>6} {'det':>5}"
     ]

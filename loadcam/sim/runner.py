@@ -202,8 +202,11 @@ def run_scenario(
     status: StatusLine | None = None,
     should_stop: Callable[[], bool] | None = None,
     announce: Callable[[str], None] | None = None,
+    fc_spec: str = "sim",
 ) -> dict[str, Any]:
-    """Run ``scenario`` end to end (module docstring); returns its figures."""
+    """Run ``scenario`` end to end (module docstring); returns its figures. ``fc_spec``
+    ``sim`` flies loadcam's simulated FC (angle-mode model); ``betaflight-sitl[:PATH]``
+    the real firmware (:mod:`loadcam.sim.sitl`)."""
     from loadcam.bus.session import Bus, open_session
     from loadcam.msp.simfc import SimFlightController
     from loadcam.sim.camera import RenderProcess
@@ -214,15 +217,45 @@ def run_scenario(
     vid = cfg.vehicle.id
     endpoint = f"tcp/127.0.0.1:{zenoh_port}"
     opened = contextlib.ExitStack()  # closed in reverse order, whatever happens
+    fc_meta: dict[str, Any] = {"kind": "sim", "what": "loadcam's simulated FC (angle-mode model)"}
+    sitl_fc: Any = None
     try:
         fc_clock: list[Callable[[], float]] = [lambda: 0.0]
-        fc = SimFlightController(
-            rcmap=cfg.control.rcmap,
-            clock=lambda: fc_clock[0](),
-            msp_rate_hz=cfg.fc.sim_serial_rate_hz,
-        )
-        opened.callback(fc.close)
-        fc_port = fc.serve_tcp("127.0.0.1", 0)
+        fc: Any
+        if fc_spec.startswith("betaflight-sitl"):
+            from loadcam.sim import sitl as bf
+
+            try:
+                binary = bf.find_binary(fc_spec)
+            except bf.SitlError as exc:
+                raise SimError(str(exc)) from None
+            # The controller's hover feedforward for this airframe (it learns the rest).
+            hover = round(bf.hover_throttle_us(cfg))
+            cfg = dataclasses.replace(
+                cfg, control=dataclasses.replace(cfg.control, hover_throttle_us=hover)
+            )
+            sitl_fc = bf.BetaflightSitl(binary, cfg, out_dir / "sitl")
+            opened.callback(sitl_fc.close)
+            try:
+                sitl_fc.start()
+            except bf.SitlError as exc:
+                raise SimError(str(exc)) from None
+            fc, fc_port = sitl_fc, bf.MSP_PORT
+            fc_meta = {
+                "kind": "betaflight-sitl",
+                "binary": str(binary),
+                "generated_cli": bf.generated_cli(cfg),
+                "hover_throttle_us": hover,
+                "boot_s": round(sitl_fc.counters.boot_s, 2),
+            }
+        else:
+            fc = SimFlightController(
+                rcmap=cfg.control.rcmap,
+                clock=lambda: fc_clock[0](),
+                msp_rate_hz=cfg.fc.sim_serial_rate_hz,
+            )
+            opened.callback(fc.close)
+            fc_port = fc.serve_tcp("127.0.0.1", 0)
         ccfg = child_config(cfg, zenoh_port, fc_port, out_dir)
         cfg_path = out_dir / "config.yaml"
         cfg_path.write_text(yaml.safe_dump(to_dict(ccfg), sort_keys=False), encoding="utf-8")
@@ -238,15 +271,17 @@ def run_scenario(
         opened.callback(truth_log.close)
         track_log = report.CsvLog(out_dir / "track.csv", report.TRACK_COLUMNS)
         opened.callback(track_log.close)
-        world = World(ccfg, fc, bus, truth_log=truth_log, camera=camera)
+        world = World(ccfg, fc, bus, truth_log=truth_log, camera=camera, vehicle=sitl_fc)
         fc_clock[0] = world.sim_clock_s  # the FC's RX-loss and failsafe timers on sim time
         loads = bus.queue("load", maxsize=8192)
         control_state = bus.latest("control/state")
+        statuses = bus.queue("status", maxsize=1024)
+        last_control_status: list[Any] = [None]
     except BaseException:
         opened.close()
         raise
     children: list[Child] = []
-    meta = run_meta(scenario, cfg, world, zenoh_endpoint=endpoint, fc_url=ccfg.fc.url)
+    meta = run_meta(scenario, cfg, world, zenoh_endpoint=endpoint, fc_url=ccfg.fc.url, fc=fc_meta)
     stopped = should_stop or (lambda: False)
     start = world.start_ned_m
 
@@ -272,6 +307,9 @@ def run_scenario(
     def tick(label: str) -> None:
         """Keep the logs drained, check the children, redraw the status line."""
         drain_loads()
+        for item in statuses.drain():
+            if getattr(item.msg, "process", None) == "control":
+                last_control_status[0] = item.msg
         _check_children(children)
         if world.counters.fatal:
             raise SimError(world.counters.fatal)
@@ -319,6 +357,12 @@ def run_scenario(
         )
     try:
         world.start()
+        if sitl_fc is not None:
+            # The firmware's own checks before loadcam control takes its one MSP port.
+            try:
+                fc_meta.update(sitl_fc.preflight(ccfg, should_stop=stopped, tick=tick))
+            except bf.SitlError as exc:
+                raise SimError(str(exc)) from None
         children.append(
             _spawn(
                 "track",
@@ -381,6 +425,15 @@ def run_scenario(
         world.stop()
         drain_loads()
         meta["exit_codes"] = codes
+        if sitl_fc is not None:
+            meta["sitl"] = dataclasses.asdict(sitl_fc.counters)
+        for item in statuses.drain():
+            if getattr(item.msg, "process", None) == "control":
+                last_control_status[0] = item.msg
+        if last_control_status[0] is not None:
+            import msgspec
+
+            meta["control_status"] = msgspec.to_builtins(last_control_status[0])
         meta["counters"] = dataclasses.asdict(world.counters)
         meta["slack_steps"] = world.counters.slack_steps
         meta["bus_counters"] = bus.counters.snapshot()

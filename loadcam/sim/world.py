@@ -53,6 +53,7 @@ from loadcam.timing import now_ns
 from loadcam.types import Attitude
 
 PAUSE_AFTER_S = 0.1  # physics further behind the host clock than this: pause, not catch up
+SITL_PAUSE_AFTER_S = 0.5  # the same with real firmware flying (loadcam.sim.sitl)
 
 
 class FlightControllerPort(Protocol):
@@ -159,8 +160,12 @@ class World:
         camera: Callable[[dict[str, Any]], bytes] | None = None,
         capture_sink: Callable[[dict[str, Any]], None] | None = None,
         held_at_start: bool = False,
+        vehicle: Any = None,
     ) -> None:
         self.cfg = cfg
+        # A rigid body flown by real firmware (loadcam.sim.sitl.BetaflightSitl: its
+        # ``step(state, inputs, params, dt)``) instead of the angle-mode model.
+        self.vehicle = vehicle
         self.params = params_from_config(cfg)
         self.fc = fc
         self.bus = bus
@@ -269,7 +274,10 @@ class World:
             while not self._stop.is_set():
                 target = (now_ns() - self.t0_ns) / 1e9
                 behind = target - self.state.t_s
-                if behind > PAUSE_AFTER_S:
+                # Real firmware keeps its own clock through a stall: catch up longer ones
+                # (open loop, as a real vehicle would fly on) before pausing the world.
+                pause_after = PAUSE_AFTER_S if self.vehicle is None else SITL_PAUSE_AFTER_S
+                if behind > pause_after:
                     # This process was not scheduled for a while (a loaded host): the world
                     # waits for it instead of jumping ahead open-loop. Simulated time pauses;
                     # the host-time mapping moves on, so every stamp stays on the host clock.
@@ -308,7 +316,10 @@ class World:
             wind_ned_m_s=(float(wind[0]), float(wind[1]), float(wind[2])),
             load_force_ned_n=push,
         )
-        state, info = ph.step(self.state, inputs, self.params, self._dt)
+        if self.vehicle is not None:
+            state, info = self.vehicle.step(self.state, inputs, self.params, self._dt)
+        else:
+            state, info = ph.step(self.state, inputs, self.params, self._dt)
         with self._lock:
             self.state, self.last_info = state, info
         k = self.counters

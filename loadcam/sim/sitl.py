@@ -1,0 +1,483 @@
+"""Fly the real Betaflight firmware: its SITL (software-in-the-loop) build in the loop.
+
+``loadcam sim --fc betaflight-sitl[:PATH]`` (``PATH`` or ``$LOADCAM_BETAFLIGHT_SITL`` names
+a ``betaflight_SITL.elf`` you built yourself; loadcam ships none) starts the firmware in a
+scratch folder with a generated configuration and closes the loop around it:
+
+* the firmware's four motor outputs (UDP 127.0.0.1:9002, 4 float32, ``(µs - 1000) /
+  1000``, one packet per FDM packet it receives) drive a rigid-body QUADX
+  (:mod:`loadcam.sim.quadx`), with the load on its cable as in every other run;
+* every physics step sends the vehicle's sensors to the firmware (UDP 9003, 144 bytes =
+  18 little-endian doubles: timestamp s, gyro rad/s, acceleration m/s², orientation
+  quaternion w x y z, velocity ENU m/s, position lon° lat° alt m, pressure;
+  ``src/platform/SIMULATOR/target/SITL/target.h``, size check in ``sitl.c``);
+* ``loadcam control`` talks to the firmware's MSP port (TCP 5761, UART1) exactly as to a
+  board.
+
+Facts this relies on, measured on Betaflight 2026.12.0-alpha SITL (MSP API 1.49) and
+read in its source (docs/fc-setup.md has them all):
+
+* gyro: the firmware reads ``(p0, -p1, p2)`` with p0 + roll right, p1 + nose **up**,
+  p2 + nose **left**; from body FRD rates (p, q, r) send ``(p, q, -r)``;
+* accelerometer: the firmware reads ``-value``; send ``-(specific force in body FLU)``
+  (level: ``(0, 0, -9.80665)``); attitude comes from its own Mahony filter on gyro and
+  accelerometer (``USE_IMU_CALC``), the quaternion only feeds a synthetic magnetometer;
+* clock: firmware time runs at a rate set, packet by packet and unsmoothed, to
+  ``Δtimestamp / Δarrival`` whenever 0 < Δtimestamp < 20 ms (``sitl.c``, ``simRate``).
+  On a loaded host two packets sent 2 ms apart can arrive together, and the rate jumps
+  to 100× or more: the firmware's timers race and it declares RX loss while RC flows
+  (seen here: RXLOSS and NOT_DISARMED with RC every 34 ms or less). With Δtimestamp = 0
+  the rate keeps its start value 1.0, so loadcam sends one **constant** timestamp and
+  the firmware runs on the host's clock at 1×;
+* ``--config FILE`` runs CLI lines, saves ``eeprom.bin`` in the working folder and exits;
+* one TCP client at a time on 5761; the UDP ports are fixed, so one SITL per host.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import signal
+import socket
+import struct
+import subprocess
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from loadcam.sim import physics as ph
+from loadcam.sim.quadx import QuadParams, QuadX
+
+ENV_VAR = "LOADCAM_BETAFLIGHT_SITL"
+MSP_PORT = 5761
+MOTOR_PORT = 9002
+FDM_PORT = 9003
+FDM = struct.Struct("<d3d3d4d3d3dd")  # 144 bytes
+MOTORS = struct.Struct("<4f")
+HOME_LAT_DEG = 55.8721  # Glasgow
+HOME_LON_DEG = -4.2892
+EARTH_RADIUS_M = 6_371_000.0
+ARMED_MOTOR_MIN = 0.01  # disarmed outputs are 0.0, armed idle 0.055 (dshot_idle_value 550)
+BOOT_TIMEOUT_S = 15.0
+FDM_TIMESTAMP_S = 1.0  # constant on purpose: see the module docstring ("clock")
+
+
+class SitlError(RuntimeError):
+    """One line: why the firmware cannot be flown (missing binary, failed start...)."""
+
+
+def find_binary(spec: str | None) -> Path:
+    """The SITL binary of ``betaflight-sitl[:PATH]`` or ``$LOADCAM_BETAFLIGHT_SITL``."""
+    path = ""
+    if spec and ":" in spec:
+        path = spec.split(":", 1)[1]
+    path = path or os.environ.get(ENV_VAR, "")
+    if not path:
+        raise SitlError(
+            f"no Betaflight SITL binary: give --fc betaflight-sitl:PATH or set {ENV_VAR} "
+            "(build Betaflight's SITL target yourself; loadcam ships no firmware)"
+        )
+    p = Path(path).expanduser()
+    if not p.is_file() or not os.access(p, os.X_OK):
+        raise SitlError(f"{p} is not an executable file ({ENV_VAR} / betaflight-sitl:PATH)")
+    return p
+
+
+def rates_value(deg_s: float) -> int:
+    """ACTUAL rates store rates in 10 deg/s units (``rc.c`` applyActualRates)."""
+    return max(1, min(255, round(deg_s / 10.0)))
+
+
+def generated_cli(cfg: Any) -> list[str]:
+    """The CLI lines loadcam flies the firmware with (docs/fc-setup.md explains each).
+
+    * MSP is the receiver (``feature RX_MSP``; the SITL's default RX_UDP is switched off);
+    * ARM on the channel loadcam arms with (``control.arm_channel``, 1700..2100 µs) and
+      ANGLE on the same channel over its whole range (900..2100), so ANGLE is active
+      whenever loadcam's frames arrive: loadcam's sticks mean angles only in ANGLE mode;
+    * ``angle_limit`` = ``control.max_angle_deg`` (full stick = that angle);
+    * rates type ACTUAL with centre rate = max rate and no expo, so the stick maps
+      linearly: to the angle in ANGLE mode (the target follows the rates curve's shape,
+      ``pid.c``), and to ``control.max_yaw_rate_deg_s`` on yaw;
+    * ``serial_update_rate_hz = 1000``: the firmware answers one MSP command per run of
+      its serial task (default 100 runs/s);
+    * the PID profile of ``sim.airframe.pid_profile`` (``default`` keeps Betaflight's)."""
+    c = cfg.control
+    aux = c.arm_channel - 5
+    air = cfg.sim.airframe
+    lines = [
+        "feature -RX_UDP",
+        "feature RX_MSP",
+        "feature -GPS",
+        f"aux 0 0 {aux} 1700 2100 0 0",
+        f"aux 1 1 {aux} 900 2100 0 0",
+        "set serial_update_rate_hz = 1000",
+        f"set angle_limit = {round(c.max_angle_deg)}",
+        "set rates_type = ACTUAL",
+        *(f"set {a}_rc_rate = {rates_value(air.roll_pitch_rate_deg_s)}" for a in ("roll", "pitch")),
+        *(f"set {a}_srate = {rates_value(air.roll_pitch_rate_deg_s)}" for a in ("roll", "pitch")),
+        f"set yaw_rc_rate = {rates_value(c.max_yaw_rate_deg_s)}",
+        f"set yaw_srate = {rates_value(c.max_yaw_rate_deg_s)}",
+        "set roll_expo = 0",
+        "set pitch_expo = 0",
+        "set yaw_expo = 0",
+    ]
+    lines += pid_profile_lines(air.pid_profile)
+    return [*lines, "save"]
+
+
+# PID profiles for the generated configuration. ``default`` keeps Betaflight's own (tuned
+# for a 5-inch racer: roll 45/80/30, yaw 45/80/0 P/I/D). On the default airframe (0.84 kg,
+# Izz 0.011 kg m², rotor torque 0.016 m per N) the roll and pitch loops are well damped
+# with them (rate-loop gain ~57 /s), but yaw authority is ~20x a racer's lower and the
+# yaw rate loop is I-dominated: a ~1 Hz limit cycle of ±5° with ±0.15 motor swings,
+# measured. ``quad450`` raises yaw P to 135 (damping ~0.7 by the same estimate; measured:
+# a 36 deg/s yaw step tracked and settled without oscillation); all else Betaflight's.
+PID_PROFILES: dict[str, dict[str, int]] = {
+    "default": {},
+    "quad450": {"p_yaw": 135},
+}
+
+
+def pid_profile_lines(name: str) -> list[str]:
+    if name not in PID_PROFILES:
+        raise SitlError(f"unknown PID profile {name!r} (one of {', '.join(PID_PROFILES)})")
+    return [f"set {k} = {v}" for k, v in PID_PROFILES[name].items()]
+
+
+def quad_params(cfg: Any) -> QuadParams:
+    """The rigid body of ``sim.airframe`` (mass = control.mass_kg - load.mass_kg)."""
+    air, s = cfg.sim.airframe, cfg.sim
+    mass = cfg.control.mass_kg - cfg.load.mass_kg
+    weight = cfg.control.mass_kg * 9.80665  # thrust-to-weight counts the load, as in physics
+    return QuadParams(
+        mass_kg=mass,
+        inertia_kg_m2=tuple(air.inertia_kg_m2),  # type: ignore[arg-type]
+        arm_length_m=air.arm_length_m,
+        max_thrust_n=s.max_thrust_to_weight * weight / 4.0,
+        thrust_curve_expo=air.thrust_curve_expo,
+        motor_time_constant_s=s.motor_time_constant_s,
+        yaw_torque_per_thrust_m=air.yaw_torque_per_thrust_m,
+        rate_damping_n_m_s=air.rate_damping_n_m_s,
+    )
+
+
+def hover_throttle_us(cfg: Any, idle: float = 0.055, min_check_us: float = 1050.0) -> float:
+    """The throttle that holds vehicle and load in this airframe: Betaflight maps throttle
+    ``(rc - min_check) / (2000 - min_check)`` onto motor outputs ``idle .. 1`` (measured:
+    1300 µs -> 0.303 with idle 0.055, min_check 1050)."""
+    q = quad_params(cfg)
+    u = q.command_for(cfg.control.mass_kg * 9.80665 / 4.0)
+    frac = max(0.0, (u - idle) / (1.0 - idle))
+    return min_check_us + frac * (2000.0 - min_check_us)
+
+
+@dataclass
+class SitlCounters:
+    fdm_sent: int = 0
+    motor_packets: int = 0
+    bad_motor_packets: int = 0
+    max_fdm_gap_s: float = 0.0
+    fdm_gaps_over_10ms: int = 0
+    started_s: float = 0.0
+    boot_s: float = 0.0
+
+
+@dataclass
+class _PortState:
+    """What the world reads from its flight controller (see world.FlightControllerPort)."""
+
+    armed: bool
+    failsafe: bool = False
+    rc_us: tuple[int, ...] = (1500, 1500, 1500, 1000, 1000)
+    arming_disable_names: list[str] = field(default_factory=list)
+
+
+class BetaflightSitl:
+    """The firmware process, its UDP links and the rigid body it flies.
+
+    Use as the world's flight controller (``state()``, ``set_vehicle_state()``) and
+    vehicle (``step()``); ``start()`` before the world, ``close()`` after."""
+
+    def __init__(self, binary: Path, cfg: Any, workdir: Path) -> None:
+        self.binary = binary
+        self.cfg = cfg
+        self.workdir = workdir
+        self.quad = QuadX(quad_params(cfg))
+        self.motors = (0.0, 0.0, 0.0, 0.0)
+        self.counters = SitlCounters()
+        self.proc: subprocess.Popen[bytes] | None = None
+        self._rx: socket.socket | None = None
+        self._tx: socket.socket | None = None
+        self._last_fdm: float | None = None
+        self._home_set = False
+        self.log_path = workdir / "betaflight.log"
+        self.flags_seen: set[str] = set()
+
+    # ---- process
+
+    def start(self) -> None:
+        self.workdir.mkdir(parents=True, exist_ok=True)
+        for stale in ("eeprom.bin",):
+            with contextlib.suppress(FileNotFoundError):
+                (self.workdir / stale).unlink()
+        cli = self.workdir / "loadcam-sitl.cli"
+        cli.write_text("\n".join(generated_cli(self.cfg)) + "\n", encoding="utf-8")
+        with (self.workdir / "betaflight-config.log").open("wb") as log:
+            try:
+                done = subprocess.run(
+                    [str(self.binary), "--config", cli.name],
+                    cwd=self.workdir,
+                    stdout=log,
+                    stderr=subprocess.STDOUT,
+                    stdin=subprocess.DEVNULL,
+                    timeout=60,
+                )
+            except (OSError, subprocess.TimeoutExpired) as exc:
+                raise SitlError(f"{self.binary} --config failed: {exc}") from None
+        if done.returncode != 0 or not (self.workdir / "eeprom.bin").exists():
+            raise SitlError(
+                f"{self.binary} --config exited {done.returncode} without saving eeprom.bin "
+                f"(see {self.workdir / 'betaflight-config.log'})"
+            )
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+            probe.settimeout(0.2)
+            if probe.connect_ex(("127.0.0.1", MSP_PORT)) == 0:
+                raise SitlError(
+                    f"TCP {MSP_PORT} is already taken: another SITL runs on this host "
+                    "(its ports are fixed; one at a time)"
+                )
+        self._rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # no SO_REUSEADDR: one owner
+        try:
+            self._rx.bind(("127.0.0.1", MOTOR_PORT))
+        except OSError as exc:
+            raise SitlError(
+                f"cannot bind UDP {MOTOR_PORT} for the firmware's motor outputs ({exc}): "
+                "another SITL run on this host?"
+            ) from None
+        self._rx.setblocking(False)
+        self._tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        log = self.log_path.open("wb")
+        t0 = time.monotonic()
+        self.proc = subprocess.Popen(
+            [str(self.binary)],
+            cwd=self.workdir,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            start_new_session=True,
+        )
+        log.close()
+        self.counters.started_s = t0
+        deadline = t0 + BOOT_TIMEOUT_S
+        while time.monotonic() < deadline:
+            if self.proc.poll() is not None:
+                raise SitlError(f"the SITL exited {self.proc.returncode} (see {self.log_path})")
+            if "bind port 5761" in self.log_path.read_text(errors="replace"):
+                self.counters.boot_s = time.monotonic() - t0
+                return
+            time.sleep(0.05)
+        raise SitlError(f"the SITL did not open TCP {MSP_PORT} in {BOOT_TIMEOUT_S:.0f} s")
+
+    def close(self) -> None:
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(timeout=3)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(timeout=3)
+        for s in (self._rx, self._tx):
+            if s is not None:
+                s.close()
+        self._rx = self._tx = None
+
+    def __enter__(self) -> BetaflightSitl:
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def preflight(
+        self,
+        cfg: Any,
+        *,
+        should_stop: Any = None,
+        tick: Any = None,
+        timeout_s: float = 20.0,
+    ) -> dict[str, Any]:
+        """Before ``loadcam control`` takes the one MSP port: who the firmware is, and wait
+        until nothing but RXLOSS (no RC yet) blocks arming: the FDM stream has cleared
+        ANGLE and the boot grace time (``pwr_on_arm_grace``, 5 s) is over."""
+        from loadcam.msp.client import MspClient
+        from loadcam.msp.errors import MspError
+
+        t0 = time.monotonic()
+        seen: list[str] = []
+        try:
+            with MspClient(f"tcp://127.0.0.1:{MSP_PORT}", timeout_s=0.3, retries=3) as c:
+                api, variant, version = c.api_version(), c.fc_variant(), c.fc_version()
+                while True:
+                    names = c.status().arming_disable_names or []
+                    seen = sorted(set(seen) | set(names))
+                    if set(names) <= {"RXLOSS"}:
+                        break
+                    if time.monotonic() - t0 > timeout_s:
+                        raise SitlError(
+                            f"the firmware still refuses to arm {timeout_s:.0f} s after boot: "
+                            f"{', '.join(names)} (see {self.log_path})"
+                        )
+                    if should_stop is not None and should_stop():
+                        raise KeyboardInterrupt
+                    if tick is not None:
+                        tick("preflight")
+                    time.sleep(0.1)
+        except MspError as exc:
+            raise SitlError(f"the firmware's MSP port: {exc}") from None
+        return {
+            "variant": variant.identifier,
+            "fc_version": str(version),
+            "api_version": str(api),
+            "flags_while_booting": seen,
+            "ready_after_boot_s": round(time.monotonic() - self.counters.started_s, 2),
+        }
+
+    # ---- world's flight-controller port
+
+    def state(self) -> _PortState:
+        return _PortState(armed=max(self.motors) > ARMED_MOTOR_MIN)
+
+    def set_vehicle_state(self, *args: Any, **kwargs: Any) -> None:
+        """The firmware measures its attitude from the FDM packets: nothing to hand over."""
+
+    # ---- vehicle
+
+    def _read_motors(self) -> None:
+        if self._rx is None:
+            return
+        while True:
+            try:
+                data = self._rx.recv(64)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                return
+            if len(data) != MOTORS.size:
+                self.counters.bad_motor_packets += 1
+                continue
+            vals = MOTORS.unpack(data)
+            if not all(math.isfinite(v) for v in vals):
+                self.counters.bad_motor_packets += 1
+                continue
+            self.motors = (vals[0], vals[1], vals[2], vals[3])
+            self.counters.motor_packets += 1
+
+    def step(
+        self,
+        state: ph.SimState,
+        inputs: ph.Inputs,
+        params: ph.PhysicsParams,
+        dt: float,
+    ) -> tuple[ph.SimState, ph.StepInfo]:
+        """Latest motor outputs -> rigid body + cable for ``dt``; then the new sensors to
+        the firmware."""
+        self._read_motors()
+        new, info = self.quad.step(state, self.motors, inputs, params, dt)
+        self.send_fdm(new)
+        return new, info
+
+    def fdm_packet(self, state: ph.SimState, t_s: float) -> bytes:
+        q = self.quad
+        p, qr, r = (float(v) for v in q.w)
+        f = q.specific_force_body  # FRD
+        acc = (-float(f[0]), float(f[1]), float(f[2]))  # -(FLU) = (-fx, fy, fz)
+        w, x, y, z = _quaternion(q.r)
+        n, e, d = (float(v) for v in state.vehicle_pos)
+        vn, ve, vd = (float(v) for v in state.vehicle_vel)
+        lat = HOME_LAT_DEG + math.degrees(n / EARTH_RADIUS_M)
+        lon = HOME_LON_DEG + math.degrees(
+            e / (EARTH_RADIUS_M * math.cos(math.radians(HOME_LAT_DEG)))
+        )
+        return FDM.pack(t_s, p, qr, -r, *acc, w, x, y, z, ve, vn, -vd, lon, lat, -d, 101325.0)
+
+    def send_fdm(self, state: ph.SimState) -> None:
+        if self._tx is None:
+            return
+        now = time.monotonic()
+        if self._last_fdm is not None:
+            gap = now - self._last_fdm
+            self.counters.max_fdm_gap_s = max(self.counters.max_fdm_gap_s, gap)
+            self.counters.fdm_gaps_over_10ms += gap > 0.010
+        self._last_fdm = now
+        with contextlib.suppress(OSError):
+            # Constant timestamp: the firmware clock stays at 1x (module docstring).
+            self._tx.sendto(self.fdm_packet(state, FDM_TIMESTAMP_S), ("127.0.0.1", FDM_PORT))
+            self.counters.fdm_sent += 1
+
+
+def _quaternion(r: np.ndarray) -> tuple[float, float, float, float]:
+    """w, x, y, z of a rotation matrix (only the SITL's synthetic magnetometer uses it)."""
+    tr = float(r[0, 0] + r[1, 1] + r[2, 2])
+    w = math.sqrt(max(0.0, 1.0 + tr)) / 2.0
+    if w < 1e-6:
+        return 0.0, 1.0, 0.0, 0.0
+    return (
+        w,
+        float(r[2, 1] - r[1, 2]) / (4 * w),
+        float(r[0, 2] - r[2, 0]) / (4 * w),
+        float(r[1, 0] - r[0, 1]) / (4 * w),
+    )
+
+
+def which(spec: str) -> str:
+    """``betaflight-sitl`` for the report (with the binary's name)."""
+    try:
+        return f"betaflight-sitl ({find_binary(spec).name})"
+    except SitlError:
+        return "betaflight-sitl"
+
+
+class PhysicsThread:
+    """Steps a :class:`BetaflightSitl`'s rigid body (and the load) in real time at
+    ``rate_hz`` without the rest of the simulator: for tests and quick checks. ``state``
+    is the newest physics state."""
+
+    def __init__(
+        self,
+        fc: BetaflightSitl,
+        params: ph.PhysicsParams,
+        state: ph.SimState,
+        rate_hz: float = 500.0,
+    ) -> None:
+        import threading
+
+        self.fc, self.params, self.state = fc, params, state
+        self.dt = 1.0 / rate_hz
+        self.steps = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="sitl-physics", daemon=True)
+
+    def _run(self) -> None:
+        next_t = time.monotonic()
+        while not self._stop.is_set():
+            next_t += self.dt
+            self.state, _ = self.fc.step(self.state, ph.Inputs(), self.params, self.dt)
+            self.steps += 1
+            wait = next_t - time.monotonic()
+            if wait > 0:
+                time.sleep(wait)
+            elif wait < -0.25:  # a long host stall: do not replay it in a burst
+                next_t = time.monotonic()
+
+    def __enter__(self) -> PhysicsThread:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)

@@ -181,6 +181,11 @@ def build_report(
         "driver": f"fast ({vision} vision, simulated clock)" if fast else "realtime (processes)",
         "fc": _flown_by(out, names),
     }
+    from loadcam.sim.sitl import flight_summary
+
+    flown = {n: flight_summary(out / n) for n in names}
+    if any(flown.values()):
+        rep["firmware_in_the_loop"] = {n: f for n, f in flown.items() if f}
     from loadcam.estimate import evaluate
     from loadcam.sim.scenarios import CAMERA_OFF_BASELINES
 

@@ -407,6 +407,17 @@ def format_report(report: Mapping[str, Any]) -> str:
                     else ""
                 )
             )
+    for name, f in (report.get("firmware_in_the_loop") or {}).items():
+        loop = f.get("loop_hz_armed") or {}
+        lines.append(
+            f"  {name}: firmware {f.get('firmware')}: armed {_fmt(f.get('arming_delay_s'), ' s')} "
+            f"after control/arm; controller loop (RC out = fresh attitude in) "
+            f"{_fmt(loop.get('min'))}/{_fmt(loop.get('median'))}/{_fmt(loop.get('max'))} Hz "
+            f"min/median/max while armed; SET_RAW_RC gaps > 100 ms: "
+            f"{f.get('rc_gaps_over_100ms')} (longest {_fmt(f.get('max_rc_gap_ms'), ' ms')}); "
+            f"FDM {_fmt(f.get('fdm_hz'), ' Hz')}, longest gap {_fmt(f.get('max_fdm_gap_ms'), ' ms')}, "
+            f"world paused {f.get('world_pauses')}x ({_fmt(f.get('world_paused_s'), ' s')})"
+        )
     for name, c in report.get("comparisons", {}).items():
         lines.append(
             f"{name}: residual swing with/without swing-free = {_fmt(c.get('residual_swing_ratio'))}, "

@@ -277,6 +277,7 @@ def run_scenario(
         control_state = bus.latest("control/state")
         statuses = bus.queue("status", maxsize=1024)
         last_control_status: list[Any] = [None]
+        armed_fps: list[float] = []  # the controller's loop rate (= RC and attitude rate)
     except BaseException:
         opened.close()
         raise
@@ -310,6 +311,8 @@ def run_scenario(
         for item in statuses.drain():
             if getattr(item.msg, "process", None) == "control":
                 last_control_status[0] = item.msg
+                if item.msg.armed and item.msg.fps:
+                    armed_fps.append(float(item.msg.fps))
         _check_children(children)
         if world.counters.fatal:
             raise SimError(world.counters.fatal)
@@ -357,6 +360,7 @@ def run_scenario(
         )
     try:
         world.start()
+        meta["t_started_ns"] = now_ns()
         if sitl_fc is not None:
             # The firmware's own checks before loadcam control takes its one MSP port.
             try:
@@ -397,6 +401,8 @@ def run_scenario(
         while True:
             if isinstance(action, scenarios.Put):
                 put(action.topic, action.fields)
+                if action.topic == "control/arm" and action.fields.get("arm"):
+                    meta.setdefault("t_arm_put_s", world.t_s)
             elif isinstance(action, scenarios.WaitUntil):
                 w = action
                 if w.timeout_s > 0:
@@ -434,6 +440,14 @@ def run_scenario(
             import msgspec
 
             meta["control_status"] = msgspec.to_builtins(last_control_status[0])
+        if armed_fps:  # each loop sends one SET_RAW_RC and reads one fresh MSP_ATTITUDE
+            fps = sorted(armed_fps)
+            meta["control_loop_hz_armed"] = {
+                "min": fps[0],
+                "median": fps[len(fps) // 2],
+                "max": fps[-1],
+                "samples": len(fps),
+            }
         meta["counters"] = dataclasses.asdict(world.counters)
         meta["slack_steps"] = world.counters.slack_steps
         meta["bus_counters"] = bus.counters.snapshot()

@@ -481,3 +481,49 @@ class PhysicsThread:
     def __exit__(self, *exc: object) -> None:
         self._stop.set()
         self._thread.join(timeout=2.0)
+
+
+def flight_summary(run_dir: Path) -> dict[str, Any] | None:
+    """The firmware-in-the-loop figures of one run (None when the SITL did not fly it):
+    arming delay (the script's arm put to the firmware's motors at idle), the controller's
+    loop rate while armed (one SET_RAW_RC out and one fresh MSP_ATTITUDE in per loop), its
+    RC gaps, and the FDM stream."""
+    import csv
+    import json
+
+    try:
+        meta = json.loads((run_dir / "scenario.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    fc = meta.get("fc")
+    if not isinstance(fc, dict) or fc.get("kind") != "betaflight-sitl":
+        return None
+    t_arm_put = meta.get("t_arm_put_s")
+    t_armed = None
+    with contextlib.suppress(OSError), (run_dir / "truth.csv").open(encoding="utf-8") as f:
+        for row in csv.DictReader(f):
+            if t_arm_put is not None and row.get("armed") in ("1", "True"):
+                t_armed = float(row["t_s"])
+                break
+    status = meta.get("control_status") or {}
+    counters = status.get("counters") or {}
+    link = meta.get("sitl") or {}
+    world = meta.get("counters") or {}
+    t_run = max(1e-9, (meta.get("t_finished_ns", 0) - meta.get("t_started_ns", 0)) / 1e9)
+    return {
+        "firmware": f"{fc.get('variant')} {fc.get('fc_version')} (MSP API {fc.get('api_version')})",
+        "arming_delay_s": None
+        if t_armed is None or t_arm_put is None
+        else round(t_armed - t_arm_put, 3),
+        "flags_while_booting": fc.get("flags_while_booting"),
+        "loop_hz_armed": meta.get("control_loop_hz_armed"),
+        "max_rc_gap_ms": counters.get("max_rc_gap_ms"),
+        "rc_gaps_over_100ms": counters.get("rc_gaps_over_100ms", 0),
+        "fdm_packets": link.get("fdm_sent"),
+        "fdm_hz": round(link.get("fdm_sent", 0) / t_run, 1) if link.get("fdm_sent") else None,
+        "max_fdm_gap_ms": round(1000 * link.get("max_fdm_gap_s", 0.0), 1),
+        "fdm_gaps_over_10ms": link.get("fdm_gaps_over_10ms"),
+        "motor_packets": link.get("motor_packets"),
+        "world_pauses": world.get("pauses"),
+        "world_paused_s": round(float(world.get("paused_s", 0.0)), 2),
+    }

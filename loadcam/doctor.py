@@ -35,6 +35,7 @@ from typing import Any
 
 from loadcam.config import CameraConfig, Config, ConfigError, load_config
 from loadcam.errors import CliError
+from loadcam.msp import fcsettings
 
 LEVELS = ("OK", "WARN", "FAIL")
 # Stick values of the receiver probe: distinct, so a permuted channel order is recognisable;
@@ -311,8 +312,6 @@ def _probe_receiver(client: Any, rcmap: str) -> Check:
 def _fc_settings(client: Any, cfg: Config) -> list[Check]:
     """Receiver mode, ANGLE on a driven AUX range, angle_limit, rates and the MSP rate
     against the config (loadcam/msp/fcsettings.py); Betaflight only."""
-    from loadcam.msp import fcsettings
-
     try:
         variant = client.fc_variant().identifier
     except Exception:

@@ -37,6 +37,8 @@ import struct
 from dataclasses import dataclass
 from typing import Any
 
+from loadcam.msp.errors import MspError
+
 FEATURE_CONFIG = 36
 MODE_RANGES = 34
 PID_ADVANCED = 94
@@ -157,8 +159,6 @@ def read_settings(client: Any) -> dict[str, Any]:
     """Every setting this module knows, read from a connected :class:`MspClient`; a value
     the firmware refuses or sends in a layout this module cannot read is an ``error``
     string under its name instead."""
-    from loadcam.msp.errors import MspError
-
     out: dict[str, Any] = {}
 
     def ask(key: str, command: int, decode: Any, payload: bytes = b"") -> None:

@@ -38,6 +38,7 @@ from typing import Any
 
 from loadcam.config import Config, ConfigError, load_config, replace_section
 from loadcam.errors import CliError
+from loadcam.sim.sitl import flight_summary
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -181,8 +182,6 @@ def build_report(
         "driver": f"fast ({vision} vision, simulated clock)" if fast else "realtime (processes)",
         "fc": _flown_by(out, names),
     }
-    from loadcam.sim.sitl import flight_summary
-
     flown = {n: flight_summary(out / n) for n in names}
     if any(flown.values()):
         rep["firmware_in_the_loop"] = {n: f for n, f in flown.items() if f}

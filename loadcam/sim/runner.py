@@ -41,6 +41,7 @@ import yaml
 
 from loadcam.config import BusConfig, Config, to_dict
 from loadcam.sim import report, scenarios
+from loadcam.sim import sitl as bf
 from loadcam.sim.physics import swing_magnitude
 from loadcam.sim.scenarios import Scenario
 from loadcam.sim.world import World
@@ -223,8 +224,6 @@ def run_scenario(
         fc_clock: list[Callable[[], float]] = [lambda: 0.0]
         fc: Any
         if fc_spec.startswith("betaflight-sitl"):
-            from loadcam.sim import sitl as bf
-
             try:
                 binary = bf.find_binary(fc_spec)
             except bf.SitlError as exc:

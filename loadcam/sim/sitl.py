@@ -49,6 +49,8 @@ from typing import Any
 
 import numpy as np
 
+from loadcam.msp.client import MspClient
+from loadcam.msp.errors import MspError
 from loadcam.sim import physics as ph
 from loadcam.sim.quadx import QuadParams, QuadX
 
@@ -314,9 +316,6 @@ class BetaflightSitl:
         """Before ``loadcam control`` takes the one MSP port: who the firmware is, and wait
         until nothing but RXLOSS (no RC yet) blocks arming: the FDM stream has cleared
         ANGLE and the boot grace time (``pwr_on_arm_grace``, 5 s) is over."""
-        from loadcam.msp.client import MspClient
-        from loadcam.msp.errors import MspError
-
         t0 = time.monotonic()
         seen: list[str] = []
         try:

@@ -40,7 +40,8 @@ detect:
   erode_iterations: 1  # [0..10] erosion passes (opening)
   dilate_iterations: 1  # [0..10] dilation passes
   min_circularity: 0.55  # [0.0..1.0] soft gate on the convex hull's 4*pi*A/P^2; 0 disables
-  min_solidity: 0.66  # [0.0..1.0] soft gate on the share of the fitted ellipse the blob fills
+  min_solidity: 0.6  # [0.0..1.0] soft gate on the blob's area / its convex hull's; 0 disables
+  min_fill: 0.66  # [0.0..1.0] soft gate on the share of the fitted ellipse the blob fills
   size_gate: 2.0  # [0.0..100.0] accept blobs whose area is within [1/g, g] x the size expected from cable length and load diameter; 0 disables
   roi: true  # search a window around the prediction while tracking
   roi_scale: 3.0  # [1.5..50.0] ROI side as a multiple of the blob size

@@ -154,6 +154,9 @@ class DetectConfig:
         0.55, lo=0.0, hi=1.0, doc="soft gate on the convex hull's 4*pi*A/P^2; 0 disables"
     )
     min_solidity: float = key(
+        0.6, lo=0.0, hi=1.0, doc="soft gate on the blob's area / its convex hull's; 0 disables"
+    )
+    min_fill: float = key(
         0.66, lo=0.0, hi=1.0, doc="soft gate on the share of the fitted ellipse the blob fills"
     )
     size_gate: float = key(

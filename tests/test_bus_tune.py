@@ -302,3 +302,17 @@ def test_offline_on_an_image_and_a_video(tmp_path):
                "--pixel", f"{u},{v}", "--radius", "6")  # fmt: skip
     assert out.returncode == 0, out.stderr
     assert "detected in 8/8 frames" in out.stdout or "detected in 7/8 frames" in out.stdout
+
+
+def test_explain_names_the_gate_and_the_margin() -> None:
+    """``--explain``: every missed frame of a recording names the soft gate that rejected
+    its closest blob, the measure against the key's value, and a tally by gate."""
+    out = tune("--source", f"frames:{ROOT / 'recorded_frames' / 'hard_light'}", "--explain")
+    assert out.returncode == 0, out.stderr
+    lines = [ln for ln in out.stdout.splitlines() if ln.startswith("tune: #")]
+    assert lines, out.stdout
+    assert all("weakest:" in ln and "< min_score" in ln for ln in lines)
+    assert any("vs detect." in ln for ln in lines)
+    tally = next(ln for ln in out.stdout.splitlines() if ln.startswith("tune: misses by gate:"))
+    counted = sum(int(part.split()[-1]) for part in tally.split(":", 2)[2].split(","))
+    assert counted == len(lines)

@@ -130,3 +130,17 @@ def test_confidence_falls_with_the_damage() -> None:
     clean = detect(scene(CENTRE), BLACK, Hint(None, R)).confidence
     hurt = detect(scene(CENTRE, hidden=0.25, highlight=0.1), BLACK, Hint(None, R)).confidence
     assert 0.0 < hurt < clean <= 1.0
+
+
+def test_the_tracker_counts_misses_by_gate() -> None:
+    """The closest rejected blob of each missed frame is counted under its weakest gate
+    (``status`` counters and the ``track`` summary show ``misses_by_gate``)."""
+    from loadcam.config import Config
+    from loadcam.track.pipeline import Tracker
+    from loadcam.types import Frame
+
+    tracker = Tracker(Config())
+    for seq in range(3):
+        tracker.process(Frame(scene(CENTRE, hidden=0.6, seed=seq), seq, seq * 33_000_000))
+    gates = tracker.counters["misses_by_gate"]
+    assert sum(gates.values()) == 3 and set(gates) <= set(FACTORS)

@@ -175,6 +175,11 @@ def colour_thresholds(name: str) -> tuple[list[int], list[int]]:
     return [(h - 12) % 180, 120, 45], [(h + 12) % 180, 255, 255]
 
 
+def _bgr_of_hue(hue: int) -> tuple[int, int, int]:
+    b, g, r = cv2.cvtColor(np.array([[[hue, 200, 210]]], np.uint8), cv2.COLOR_HSV2BGR)[0, 0]
+    return int(b), int(g), int(r)
+
+
 def variation_scene(rng: np.random.Generator, i: int) -> tuple[Config, Scene, dict[str, str]]:
     """Scene ``i`` of the variation set: the benchmark scene (gimbal mode by turn, attitude
     <= 25 deg, swing <= 35 deg, dark patches, one in ten out of view) with every variation
@@ -207,9 +212,19 @@ def variation_scene(rng: np.random.Generator, i: int) -> tuple[Config, Scene, di
         detect=dataclasses.replace(cfg.detect, hsv_lo=lo, hsv_hi=hi),
     )
     patches = scene.patches if load == "black" else ()
+    objects = scene.objects
+    if load not in ("black", "white"):
+        # A ball of the load's own colour and size on the ground cannot be told from the
+        # load in one frame; the coloured distractors keep 60+ hue steps away from it.
+        hue = (lo[0] + 12) % 180
+        objects = tuple(
+            dataclasses.replace(o, bgr=_bgr_of_hue((hue + 60 + int(rng.integers(0, 60))) % 180))
+            for o in objects
+        )
     scene = dataclasses.replace(
         scene,
         patches=patches,
+        objects=objects,
         cable=True,
         cable_rgb=CORDS[cord],
         cable_diameter_m=float(rng.uniform(0.002, 0.008)),

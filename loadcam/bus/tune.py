@@ -48,6 +48,7 @@ from loadcam.detect.tuning import (
     contact_sheet,
     disc_pixels,
     evaluate,
+    explain_rows,
     propose_hsv,
     region_pixels,
 )
@@ -275,6 +276,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--samples", type=int, default=8, metavar="N", help="frames on the sheet")
     parser.add_argument("--max-frames", type=int, metavar="N", help="evaluate at most N frames")
+    parser.add_argument(
+        "--explain",
+        action="store_true",
+        help="for every missed frame: which gate rejected the closest blob, by how much",
+    )
     parser.add_argument("--save", metavar="FILE", help="write hsv_lo/hsv_hi into this vehicle YAML")
     parser.add_argument(
         "--timeout",
@@ -374,8 +380,27 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
             flush=True,
         )
-        ev, msgs = evaluate(frames, Tracker(cfg).process)
+        tracker = Tracker(cfg)
+        results: list[Any] = []
+
+        def process(frame: Any) -> Any:
+            msg = tracker.process(frame)
+            results.append(tracker.last_result)
+            return msg
+
+        ev, msgs = evaluate(frames, process)
         print(f"tune: {ev.summary()}")
+        if args.explain:
+            lines, tally = explain_rows(frames, results, detect)
+            for line in lines:
+                print(f"tune: {line}")
+            if tally:
+                text = ", ".join(
+                    f"{k} {v}" for k, v in sorted(tally.items(), key=lambda kv: -kv[1])
+                )
+                print(f"tune: misses by gate: {text}")
+            else:
+                print("tune: no miss had a rejected blob (nothing in the HSV range, or no miss)")
         if args.sheet:
             sheet = contact_sheet(frames, msgs, detect, samples=args.samples)
             if not cv2.imwrite(args.sheet, sheet):

@@ -2,6 +2,7 @@
 
 from loadcam.detect.core import (
     FACTORS,
+    GATES,
     MISS_REASONS,
     Candidate,
     DetectResult,
@@ -12,10 +13,12 @@ from loadcam.detect.core import (
     open_mask,
     roi_window,
     threshold,
+    weakest_gate,
 )
 
 __all__ = [
     "FACTORS",
+    "GATES",
     "MISS_REASONS",
     "Candidate",
     "DetectResult",
@@ -26,4 +29,5 @@ __all__ = [
     "open_mask",
     "roi_window",
     "threshold",
+    "weakest_gate",
 ]

@@ -47,7 +47,17 @@ MISS_REASONS = (
 )
 _STAGE = {r: i for i, r in enumerate(MISS_REASONS)}
 # The factors of a blob's score (see ``_score_blob``), each a soft gate in 0..1.
-FACTORS = ("size", "circularity", "fill", "axis", "residual", "fit", "distance", "shape")
+FACTORS = (
+    "size",
+    "circularity",
+    "solidity",
+    "fill",
+    "axis",
+    "residual",
+    "fit",
+    "distance",
+    "shape",
+)
 
 
 @dataclass(frozen=True)
@@ -216,7 +226,7 @@ def _circle_by_edges(
         bins = np.unique(
             ((np.arctan2(ry - cy, rx - cx) + math.pi) / (2 * math.pi) * 36).astype(int) % 36
         )
-        if len(bins) < 0.5 * 36:
+        if len(bins) < 0.7 * 36:
             return None
         rim = np.stack([rx, ry], axis=1).astype(np.float32)
         (cx, cy), (da, db), angle = cv2.fitEllipseDirect(rim)
@@ -250,6 +260,24 @@ def _filled_share(mask: np.ndarray, centre: tuple[float, float], radius: float) 
     return float((mask[y0:y1, x0:x1][inside] > 0).mean())
 
 
+# Each factor's raw measure, the config key that sets its gate, and whether the measure
+# must be above (+1) or below (-1) the gate ("size" is |ln(area / expected)| <= ln g).
+GATES: dict[str, tuple[str, str, int]] = {
+    "size": ("size_ratio_raw", "size_gate", -1),
+    "circularity": ("circularity_raw", "min_circularity", +1),
+    "solidity": ("solidity_raw", "min_solidity", +1),
+    "fill": ("fill_raw", "min_fill", +1),
+    "axis": ("axis_raw", "min_axis_ratio", +1),
+    "residual": ("residual_px_raw", "max_ellipse_residual_px", -1),
+    "fit": ("inliers_raw", "", +1),
+}
+
+
+def weakest_gate(factors: dict[str, float]) -> str:
+    """The factor of a blob's score that is lowest: the gate that rejected it."""
+    return min(FACTORS, key=lambda k: factors.get(k, 1.0))
+
+
 def _logistic(x: float) -> float:
     if x >= 30.0:
         return 1.0
@@ -262,6 +290,7 @@ def _logistic(x: float) -> float:
 _W_SIZE = 0.15  # in |ln(area / expected)|
 _W_SHAPE = 0.04  # circularity, axis ratio
 _W_FILL = 0.02
+_MAX_EXCESS, _W_EXCESS = 0.03, 0.008  # blob area outside the fitted ellipse / its area
 _W_RESIDUAL_PX = 0.25
 _MIN_INLIERS, _W_INLIERS = 0.45, 0.04  # share of the outline on the fitted ellipse
 _MIN_ARC_CUT = 0.35
@@ -295,6 +324,40 @@ def _circle_fit(q: np.ndarray) -> tuple[float, float, float] | None:
     return float(cx), float(cy), math.sqrt(r2)
 
 
+def _circle_support(q: np.ndarray, circle: tuple[float, float, float]) -> float:
+    """Share of the points within max(1 px, 8 %) of the circle."""
+    cx, cy, rad = circle
+    d = np.abs(np.hypot(q[:, 0] - cx, q[:, 1] - cy) - rad)
+    return float((d < max(1.0, 0.08 * rad)).mean())
+
+
+def _ransac_circle(q: np.ndarray, tries: int = 24) -> tuple[float, float, float] | None:
+    """The circle through three outline points (a third of the outline apart, at ``tries``
+    offsets) that the most points lie on."""
+    n = len(q)
+    if n < 12:
+        return None
+    i = (np.arange(tries) * n) // tries
+    a, b, c = q[i], q[(i + n // 3) % n], q[(i + 2 * n // 3) % n]
+    # circumcentres of the triangles (a, b, c)
+    ax, ay, bx, by, cx, cy = a[:, 0], a[:, 1], b[:, 0], b[:, 1], c[:, 0], c[:, 1]
+    d = 2.0 * (ax * (by - cy) + bx * (cy - ay) + cx * (ay - by))
+    ok = np.abs(d) > 1e-6
+    if not ok.any():
+        return None
+    d = np.where(ok, d, 1.0)
+    a2, b2, c2 = ax * ax + ay * ay, bx * bx + by * by, cx * cx + cy * cy
+    ux = (a2 * (by - cy) + b2 * (cy - ay) + c2 * (ay - by)) / d
+    uy = (a2 * (cx - bx) + b2 * (ax - cx) + c2 * (bx - ax)) / d
+    r = np.hypot(ax - ux, ay - uy)
+    dist = np.abs(np.hypot(q[:, None, 0] - ux[None], q[:, None, 1] - uy[None]) - r[None])
+    votes = np.where(ok, (dist < np.maximum(1.0, 0.08 * r)[None]).sum(axis=0), -1)
+    k = int(np.argmax(votes))
+    if votes[k] < 8:
+        return None
+    return float(ux[k]), float(uy[k]), float(r[k])
+
+
 def _robust_ellipse(
     pts: np.ndarray, seed: np.ndarray, cut: bool = False
 ) -> tuple[tuple[float, float], tuple[float, float], float, float, np.ndarray] | None:
@@ -307,17 +370,34 @@ def _robust_ellipse(
     # A circle first (three parameters cannot bend round a chord or a slit the way an
     # ellipse's five can): from the hull's vertices, then the outline's points near it.
     circle = _circle_fit(seed if len(seed) >= 6 else q)
-    if circle is None:
-        return None
+    fit = None if circle is None else _refine(q, circle, cut)
+    if fit is None or fit[4].mean() < 0.8:
+        # Something joined the load (a patch, a leg) and moved the hull: start again from
+        # the circle through three outline points that most of the outline lies on.
+        start = _ransac_circle(q)
+        other = None if start is None else _refine(q, start, cut)
+        if other is not None and (fit is None or other[4].mean() > fit[4].mean()):
+            fit = other
+    return fit
+
+
+def _refine(
+    q: np.ndarray, circle: tuple[float, float, float] | None, cut: bool
+) -> tuple[tuple[float, float], tuple[float, float], float, float, np.ndarray] | None:
+    """From a first circle: the outline's points near it, a circle through them, then an
+    ellipse through the points near that (a circle for a short arc at the image edge)."""
+    keep = np.ones(len(q), bool)
     for share in (0.25, 0.12):
+        if circle is None:
+            return None
         cx, cy, rad = circle
         d = np.abs(np.hypot(q[:, 0] - cx, q[:, 1] - cy) - rad)
         keep = d < max(1.0, share * rad)
         if int(keep.sum()) < 8:
             return None
         circle = _circle_fit(q[keep])
-        if circle is None:
-            return None
+    if circle is None:
+        return None
     fit = cv2.fitEllipseDirect(q[keep].astype(np.float32))
     for _ in range(2):
         (cx, cy), (da, db), _a = fit
@@ -362,6 +442,7 @@ def _score_blob(
     image_wh: tuple[int, int],
     params: DetectConfig,
     hint: Hint | None,
+    fit_pts: np.ndarray | None = None,
 ) -> tuple[Candidate | None, dict[str, float]]:
     """Score one blob: size x shape x distance to the prediction, each factor a soft gate
     (:func:`_logistic`, 0.5 at the configured gate), so no single measure rejects a view
@@ -373,7 +454,7 @@ def _score_blob(
     lo_x, lo_y = x0, y0  # the window's first column/row is the image edge or the ROI's
     hi_x, hi_y = min(x0 + ww, image_wh[0]) - 1, min(y0 + wh, image_wh[1]) - 1
     cut = x <= lo_x or y <= lo_y or x + w - 1 >= hi_x or y + h - 1 >= hi_y
-    pts = contour.reshape(-1, 2)
+    pts = contour.reshape(-1, 2) if fit_pts is None else fit_pts
     if cut:
         xs, ys = pts[:, 0], pts[:, 1]
         pts = pts[(xs > lo_x) & (ys > lo_y) & (xs < hi_x) & (ys < hi_y)]
@@ -400,7 +481,7 @@ def _score_blob(
     )
     mx1 = min(math.ceil(cx + 0.5 * max(da, db)) - x0 + 2, mask.shape[1])
     my1 = min(math.ceil(cy + 0.5 * max(da, db)) - y0 + 2, mask.shape[0])
-    fill = 0.0
+    fill, excess = 0.0, 1.0
     if mx1 > mx0 and my1 > my0:
         ell = np.zeros((my1 - my0, mx1 - mx0), np.uint8)
         centre_fp = (round((cx - x0 - mx0) * 16), round((cy - y0 - my0) * 16))
@@ -409,7 +490,13 @@ def _score_blob(
         n_ell = cv2.countNonZero(ell)
         if n_ell:
             both = cv2.bitwise_and(ell, mask[my0:my1, mx0:mx1])
-            fill = cv2.countNonZero(both) / n_ell
+            inside = cv2.countNonZero(both)
+            fill = inside / n_ell
+            # the blob's pixels (holes filled) outside the ellipse: lobes of a patch (a
+            # slit, a notch or a chord only remove pixels; a tail is cut off and rescored)
+            filled = np.zeros_like(ell)
+            cv2.drawContours(filled, [contour], 0, 255, cv2.FILLED, offset=(-x0 - mx0, -y0 - my0))
+            excess = max(0.0, est_area - cv2.countNonZero(cv2.bitwise_and(filled, ell))) / n_ell
     hull = contour[hull_idx]
     hull_area = cv2.contourArea(hull)
     hull_perim = cv2.arcLength(hull, True)
@@ -422,7 +509,10 @@ def _score_blob(
         else 1.0
     )
     f_circ = _logistic((circ - params.min_circularity) / _W_SHAPE)
-    f_fill = _logistic((fill - params.min_solidity) / _W_FILL)
+    f_fill = _logistic((fill - params.min_fill) / _W_FILL) * _logistic(
+        (_MAX_EXCESS - excess) / _W_EXCESS
+    )
+    f_solid = _logistic((solidity - params.min_solidity) / _W_SHAPE) if params.min_solidity else 1.0
     f_axis = _logistic((axis - params.min_axis_ratio) / _W_SHAPE)
     f_res = (
         _logistic((params.max_ellipse_residual_px - residual) / _W_RESIDUAL_PX)
@@ -435,10 +525,11 @@ def _score_blob(
     if hint is not None and hint.predicted_px is not None and radius:
         d = math.hypot(cx - hint.predicted_px[0], cy - hint.predicted_px[1]) / radius
         f_dist = 0.5 + 0.5 * _logistic((4.0 - d) / 0.7)
-    score = f_size * f_circ * f_fill * f_axis * f_res * f_fit * f_dist
+    score = f_size * f_circ * f_solid * f_fill * f_axis * f_res * f_fit * f_dist
     factors.update(
         size=f_size,
         circularity=f_circ,
+        solidity=f_solid,
         fill=f_fill,
         axis=f_axis,
         residual=f_res,
@@ -447,7 +538,9 @@ def _score_blob(
         score=score,
         size_ratio_raw=size_ratio,
         circularity_raw=circ,
+        solidity_raw=solidity,
         fill_raw=fill,
+        excess_raw=excess,
         axis_raw=axis,
         residual_px_raw=residual,
         inliers_raw=inliers,
@@ -465,6 +558,64 @@ def _score_blob(
     area = pm["m00"] + 0.5 * len(contour)
     cand = Candidate(centre, area, circ, solidity, score, axis, residual, cut, factors)
     return cand, factors
+
+
+def _cut_tails(
+    mask: np.ndarray,
+    contour: np.ndarray,
+    radius: float,
+    window: tuple[int, int, int, int],
+    image_wh: tuple[int, int],
+    params: DetectConfig,
+    hint: Hint | None,
+) -> Candidate | None:
+    """A load with a tail: the cord in the load's own colour (a dark cord on a dark load, a
+    light one on a white load) or a thin leg touching it joins the load's blob. An opening
+    with a disc of 0.6 x the expected radius leaves a disc of the load's size unchanged and
+    cuts anything narrower than that where it meets the load; the pieces are scored again.
+    Returns the best piece that passes, or None."""
+    x0, y0 = window[0], window[1]
+    bx, by, bw, bh = cv2.boundingRect(contour)
+    pad = 2
+    px0, py0 = max(bx - x0 - pad, 0), max(by - y0 - pad, 0)
+    px1 = min(bx - x0 + bw + pad, mask.shape[1])
+    py1 = min(by - y0 + bh + pad, mask.shape[0])
+    blob = np.zeros((py1 - py0, px1 - px0), np.uint8)
+    cv2.drawContours(blob, [contour], 0, 255, cv2.FILLED, offset=(-x0 - px0, -y0 - py0))
+    blob &= mask[py0:py1, px0:px1]
+    k = 2 * max(2, round(0.3 * radius)) + 1
+    opened = cv2.morphologyEx(blob, cv2.MORPH_OPEN, _kernel(k))
+    # What the opening took must be a tail or two (a cord, a leg), not lobes all round.
+    removed = cv2.bitwise_and(blob, cv2.bitwise_not(opened))
+    n, _, stats, _ = cv2.connectedComponentsWithStats(removed, connectivity=8)
+    bits = int((stats[1:, cv2.CC_STAT_AREA] >= max(6.0, 0.02 * math.pi * radius * radius)).sum())
+    if n <= 1 or bits > 2:
+        return None
+    pieces, _ = cv2.findContours(
+        opened, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE, offset=(x0 + px0, y0 + py0)
+    )
+    best = None
+    expected = math.pi * radius * radius
+    # The piece's own window: the patch, whose sides are the window's where the blob met it.
+    sub = (x0 + px0, y0 + py0, px1 - px0, py1 - py0)
+    for piece in pieces:
+        pm = cv2.moments(piece)
+        est = pm["m00"] + len(piece) / 2 + 1
+        if est < expected / (2.0 * params.size_gate):
+            continue
+        # Fit the rim on the blob's own outline where it bounds this piece: the opening's
+        # new edge, where the tail was cut off, is not the load's.
+        inside = np.zeros_like(opened)
+        cv2.drawContours(inside, [piece], 0, 255, cv2.FILLED, offset=(-x0 - px0, -y0 - py0))
+        inside = cv2.dilate(inside, _kernel(3))
+        own = contour.reshape(-1, 2)
+        on = inside[own[:, 1] - y0 - py0, own[:, 0] - x0 - px0] > 0
+        rim = own[on] if int(on.sum()) >= 12 else None
+        cand, _ = _score_blob(opened, piece, pm, est, radius, sub, image_wh, params, hint, rim)
+        ok = cand is not None and cand.score >= params.min_score
+        if ok and cand is not None and (best is None or cand.score > best.score):
+            best = cand
+    return best
 
 
 def _search(
@@ -526,8 +677,13 @@ def _search(
             best_stage = max(best_stage, _STAGE["wrong_size"])  # far too small to score
             continue
         cand, factors = _score_blob(mask, c, pm, est_area, radius, window, image_wh, params, hint)
+        weak = cand is None or cand.score < params.min_score
+        if weak and radius and est_area > 0.7 * math.pi * radius * radius:
+            cut_cand = _cut_tails(mask, c, radius, window, image_wh, params, hint)
+            if cut_cand is not None:
+                cand, factors = cut_cand, cut_cand.factors or factors
         if cand is None or cand.score < params.min_score:
-            weakest = min(FACTORS, key=lambda k: factors.get(k, 1.0))
+            weakest = weakest_gate(factors)
             stage = "wrong_size" if weakest == "size" else "bad_shape"
             best_stage = max(best_stage, _STAGE[stage])
             if rejects is not None:

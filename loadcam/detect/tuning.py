@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 
 from loadcam.config import DetectConfig
-from loadcam.detect.core import open_mask, threshold
+from loadcam.detect.core import FACTORS, GATES, open_mask, threshold, weakest_gate
 from loadcam.schema import Load
 
 HSV = list[int]
@@ -192,3 +192,49 @@ def contact_sheet(
         row += [np.zeros((h, width, 3), np.uint8)] * (columns - len(row))
         rows.append(np.hstack(row))
     return np.vstack(rows)
+
+
+# --------------------------------------------------------------------------- explain
+
+
+def explain_miss(best_reject: dict[str, float], params: DetectConfig) -> str:
+    """One line: which soft gate rejected the closest blob of a missed frame, by how much,
+    and the key to change. ``best_reject`` is :attr:`loadcam.detect.DetectResult.best_reject`."""
+    gate = weakest_gate(best_reject)
+    score = best_reject.get("score", 0.0)
+    head = f"score {score:.2f} < min_score {params.min_score:g}; weakest: {gate} {best_reject.get(gate, 0.0):.2f}"
+    if gate == "shape":
+        return head + " (no ellipse fits the blob's outline)"
+    if gate == "distance":
+        return head + " (far from the prediction)"
+    raw_key, key, sign = GATES[gate]
+    raw = best_reject.get(raw_key, math.nan)
+    if gate == "size":
+        limit = params.size_gate
+        return head + (
+            f" (area {raw:.2f} x the expected; detect.size_gate {limit:g} accepts "
+            f"{1 / limit:.2f}..{limit:.2f}x)"
+        )
+    if not key:
+        return head + f" ({raw:.2f} of the outline on the fitted ellipse; needs >= 0.45)"
+    limit = float(getattr(params, key))
+    margin = (raw - limit) * sign
+    return (
+        head
+        + f" ({raw_key.removesuffix('_raw')} {raw:.3f} vs detect.{key} {limit:g}: {margin:+.3f})"
+    )
+
+
+def explain_rows(
+    frames: Sequence[Any], results: Sequence[Any], params: DetectConfig
+) -> tuple[list[str], dict[str, int]]:
+    """For each missed frame with a rejected blob: ``#seq reason: explanation``; and how
+    many misses each gate caused."""
+    lines: list[str] = []
+    tally: dict[str, int] = {g: 0 for g in FACTORS}
+    for frame, result in zip(frames, results):
+        if result is None or result.found or result.best_reject is None:
+            continue
+        tally[weakest_gate(result.best_reject)] += 1
+        lines.append(f"#{frame.seq} {result.reason}: {explain_miss(result.best_reject, params)}")
+    return lines, {k: v for k, v in tally.items() if v}

@@ -14,6 +14,17 @@ Kinds:
 ``fixed``
     The camera rigid to the body (``mount.gimbal: fixed`` is written into the recording's
     config), roll and pitch up to ±25°, a 15° swing.
+``cord``
+    Issue 10's failure: a glossy black ball under a level camera 5 cm beside the cable
+    attachment point, a light 3 mm cord from the image edge into the ball, a 25° swing that
+    brings the landing-gear legs into view.
+``red``
+    A glossy red ball (its hue straddles 0/180: thresholds that wrap) with the exposure
+    drifting 0.6-1.5 and a white-balance cast; the recording's config holds the wrapped
+    thresholds.
+``wide``
+    A wide lens (k1 -0.3, k2 0.08 in ``camera.dist_coeffs``), the load swinging 30° to the
+    image corners where the distortion is strongest.
 ``random``
     Independent :func:`~loadcam.render.scene.random_scene` frames (hard, with distractors).
 
@@ -46,7 +57,7 @@ from loadcam.render.scene import (
 )
 from loadcam.types import Attitude
 
-KINDS = ("swing", "hard", "fixed", "random")
+KINDS = ("swing", "hard", "fixed", "cord", "red", "wide", "random")
 T0_NS = 1_000_000_000
 
 
@@ -61,6 +72,12 @@ def config_for_kind(kind: str, cfg: Config) -> Config:
     """The configuration a kind is rendered (and replayed) with."""
     if kind == "fixed":
         return replace_section(cfg, "mount", {"gimbal": "fixed"})
+    if kind == "cord":
+        return replace_section(cfg, "mount", {"camera_from_attachment_m": [0.0, 0.05, -0.02]})
+    if kind == "red":
+        return replace_section(cfg, "detect", {"hsv_lo": [168, 120, 45], "hsv_hi": [12, 255, 255]})
+    if kind == "wide":
+        return replace_section(cfg, "camera", {"dist_coeffs": [-0.3, 0.08, 0.0, 0.0, 0.0]})
     return cfg
 
 
@@ -162,6 +179,12 @@ class _Flight:
     blur_px: float = 0.0
     blur_turn_rad: float = 0.0
     cable: bool = False
+    cable_rgb: tuple[int, int, int] | None = None
+    load_bgr: tuple[int, int, int] = (28, 26, 24)
+    load_gloss: float = 0.0
+    leg_length_m: float = 0.0
+    wb_gain_bgr: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    vignette: float = 0.0
 
 
 _FLIGHTS = {
@@ -206,6 +229,54 @@ _FLIGHTS = {
         sun_azimuth_deg=_Wave(220.0),
         ambient=0.6,
         noise_sigma=2.5,
+    ),
+    "cord": _Flight(
+        attitude_amp_deg=6,
+        swing0_deg=25,
+        push_m_s=0.8,
+        height_m=_Wave(2.0),
+        sun_elevation_deg=65.0,
+        sun_azimuth_deg=_Wave(160.0),
+        ambient=0.55,
+        noise_sigma=2.5,
+        patches=3,
+        round_patches=False,
+        cable=True,
+        cable_rgb=(228, 224, 214),
+        load_bgr=(22, 21, 20),
+        load_gloss=1.2,
+        leg_length_m=0.22,
+        vignette=0.25,
+    ),
+    "red": _Flight(
+        attitude_amp_deg=8,
+        swing0_deg=20,
+        push_m_s=0.9,
+        height_m=_Wave(1.9),
+        sun_elevation_deg=55.0,
+        sun_azimuth_deg=_Wave(120.0, 30.0, 0.2),
+        ambient=0.5,
+        noise_sigma=3.0,
+        exposure_gain=_Wave(1.05, 0.45, 0.7),
+        cable=True,
+        cable_rgb=(40, 40, 40),
+        load_bgr=(40, 22, 190),
+        load_gloss=1.0,
+        wb_gain_bgr=(1.1, 1.0, 0.9),
+    ),
+    "wide": _Flight(
+        attitude_amp_deg=8,
+        swing0_deg=30,
+        push_m_s=1.0,
+        height_m=_Wave(1.8),
+        sun_elevation_deg=60.0,
+        sun_azimuth_deg=_Wave(200.0),
+        ambient=0.6,
+        noise_sigma=2.0,
+        patches=2,
+        round_patches=False,
+        cable=True,
+        vignette=0.35,
     ),
 }
 
@@ -255,6 +326,13 @@ def shots(kind: str, cfg: Config, frames: int, seed: int) -> Iterator[Shot]:
             blur_px=f.blur_px if seq % 7 == 3 else 0.0,
             blur_angle_rad=f.blur_turn_rad * seq,
             cable=f.cable,
+            cable_rgb=f.cable_rgb,
+            load_bgr=f.load_bgr,
+            load_gloss=f.load_gloss,
+            load_shininess=30.0,
+            leg_length_m=f.leg_length_m,
+            wb_gain_bgr=f.wb_gain_bgr,
+            vignette=f.vignette,
         )
 
     yield from _flown(

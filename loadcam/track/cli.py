@@ -104,6 +104,14 @@ class Progress:
         print(
             f"track: misses: {misses}; bad inputs skipped: {errors}", file=self.stream, flush=True
         )
+        if t.gate_misses:
+            gates = ", ".join(f"{k} {v}" for k, v in t.gate_misses.most_common())
+            print(
+                f"track: closest blob of a missed frame rejected by: {gates} "
+                "(loadcam tune --explain shows by how much)",
+                file=self.stream,
+                flush=True,
+            )
 
 
 def run_loop(

@@ -30,7 +30,7 @@ from collections import Counter
 from typing import Any
 
 from loadcam.config import Config, DetectConfig
-from loadcam.detect import DetectResult, Hint, detect
+from loadcam.detect import DetectResult, Hint, detect, weakest_gate
 from loadcam.geometry import (
     camera_from_config,
     expected_radius_px,
@@ -131,6 +131,8 @@ class Tracker:
         self.roi_frames = 0
         self.fallbacks = 0
         self.misses: Counter[str] = Counter()
+        # per gate: how often the closest rejected blob of a missed frame fell to it
+        self.gate_misses: Counter[str] = Counter()
         self.last_result: DetectResult | None = None
 
     # ------------------------------------------------------------------ settings
@@ -150,6 +152,7 @@ class Tracker:
             "roi_frames": self.roi_frames,
             "roi_fallbacks": self.fallbacks,
             "misses": dict(self.misses),
+            "misses_by_gate": dict(self.gate_misses),
         }
 
     @property
@@ -264,6 +267,8 @@ class Tracker:
                 self.misses["geometry"] += 1
         else:
             self.misses[reason] += 1
+            if result.best_reject is not None:
+                self.gate_misses[weakest_gate(result.best_reject)] += 1
         if not valid:
             self._misses += 1
             if self._misses >= self.detect_cfg.lost_after_frames:

@@ -316,3 +316,20 @@ def test_explain_names_the_gate_and_the_margin() -> None:
     tally = next(ln for ln in out.stdout.splitlines() if ln.startswith("tune: misses by gate:"))
     counted = sum(int(part.split()[-1]) for part in tally.split(":", 2)[2].split(","))
     assert counted == len(lines)
+
+
+def test_whole_range_proposal_prints_its_margin() -> None:
+    """``--whole`` on the red recording (exposure 0.6-1.5, hue across 0/180): bounds from
+    the load's pixels in every frame it was found; the worst frame's share in range and the
+    V margin are printed, and the new bounds find the load at least as often."""
+    out = tune("--source", f"frames:{ROOT / 'recorded_frames' / 'red'}", "--whole")
+    assert out.returncode == 0, out.stderr
+    text = out.stdout
+    line = next(ln for ln in text.splitlines() if ln.startswith("tune: proposed over"))
+    assert "(hue wraps)" in line and "worst frame #" in line and "V margin" in line
+
+    def rate(prefix: str) -> float:
+        ln = next(x for x in text.splitlines() if x.startswith(prefix))
+        return float(ln.split("detected", 2)[2].split("(")[1].split("%")[0])
+
+    assert rate("tune: with them:") >= rate("tune: detected in")

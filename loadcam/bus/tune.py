@@ -50,6 +50,7 @@ from loadcam.detect.tuning import (
     evaluate,
     explain_rows,
     propose_hsv,
+    propose_over_frames,
     region_pixels,
 )
 from loadcam.errors import CliError
@@ -277,6 +278,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--samples", type=int, default=8, metavar="N", help="frames on the sheet")
     parser.add_argument("--max-frames", type=int, metavar="N", help="evaluate at most N frames")
     parser.add_argument(
+        "--whole",
+        action="store_true",
+        help="re-propose from the load's pixels in every frame it was found (the whole "
+        "exposure range) and print the margin",
+    )
+    parser.add_argument(
         "--explain",
         action="store_true",
         help="for every missed frame: which gate rejected the closest blob, by how much",
@@ -390,6 +397,21 @@ def run(args: argparse.Namespace) -> int:
 
         ev, msgs = evaluate(frames, process)
         print(f"tune: {ev.summary()}")
+        if args.whole:
+            proposal = propose_over_frames(frames, msgs, (list(hsv_lo), list(hsv_hi)))
+            if proposal is None:
+                raise CliError("--whole: the load was found in no frame; give --roi/--pixel")
+            print(f"tune: proposed {proposal.summary()}")
+            hsv_lo, hsv_hi = proposal.hsv_lo, proposal.hsv_hi
+            try:
+                detect = replace(cfg.detect, hsv_lo=list(hsv_lo), hsv_hi=list(hsv_hi))
+            except ConfigError as exc:
+                raise CliError(str(exc)) from exc
+            cfg = replace(cfg, detect=detect)
+            results.clear()
+            tracker = Tracker(cfg)
+            ev, msgs = evaluate(frames, process)
+            print(f"tune: with them: {ev.summary()}")
         if args.explain:
             lines, tally = explain_rows(frames, results, detect)
             for line in lines:

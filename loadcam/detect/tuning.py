@@ -238,3 +238,89 @@ def explain_rows(
         tally[weakest_gate(result.best_reject)] += 1
         lines.append(f"#{frame.seq} {result.reason}: {explain_miss(result.best_reject, params)}")
     return lines, {k: v for k, v in tally.items() if v}
+
+
+# --------------------------------------------------------------------------- exposure range
+
+
+@dataclass
+class RangeProposal:
+    """Bounds proposed from the load's pixels pooled over a recording, and their margin."""
+
+    hsv_lo: HSV
+    hsv_hi: HSV
+    frames: int  # frames whose detected load gave pixels
+    worst_share: float  # lowest share, over those frames, of the load's pixels in bounds
+    worst_seq: int
+    v_margin: tuple[float, float]  # V headroom: p2 of the load's V - lo, hi - p98
+
+    def summary(self) -> str:
+        wrap = " (hue wraps)" if self.hsv_lo[0] > self.hsv_hi[0] else ""
+        return (
+            f"over {self.frames} frames: hsv_lo {self.hsv_lo} hsv_hi {self.hsv_hi}{wrap}; "
+            f"worst frame #{self.worst_seq} keeps {100.0 * self.worst_share:.1f}% of the "
+            f"load's pixels in range; V margin {self.v_margin[0]:+.0f} below, "
+            f"{self.v_margin[1]:+.0f} above"
+        )
+
+
+def propose_over_frames(
+    frames: Sequence[Any],
+    msgs: Sequence[Any],
+    current: tuple[HSV, HSV],
+    *,
+    inner: float = 0.7,
+) -> RangeProposal | None:
+    """Bounds that hold over a recording's whole exposure range: the load's pixels (a disc
+    of ``inner`` x its radius around every detection) pooled over all frames, so the
+    darkest and the brightest frames both count, then :func:`propose_hsv`. Only pixels
+    within the ``current`` bounds widened by the proposal's margin are the load's colour
+    (a specular highlight or the cord across the disc are not). The margin is read back
+    per frame. None when no frame had a detection."""
+    wide_lo = [
+        (current[0][0] - DEFAULT_MARGIN[0]) % HUE_PERIOD,
+        max(current[0][1] - DEFAULT_MARGIN[1], 0),
+        max(current[0][2] - DEFAULT_MARGIN[2], 0),
+    ]
+    wide_hi = [
+        (current[1][0] + DEFAULT_MARGIN[0]) % HUE_PERIOD,
+        min(current[1][1] + DEFAULT_MARGIN[1], 255),
+        min(current[1][2] + DEFAULT_MARGIN[2], 255),
+    ]
+    if current[0][0] == 0 and current[1][0] >= HUE_PERIOD - 1:
+        wide_lo[0], wide_hi[0] = 0, HUE_PERIOD - 1  # an open hue stays open
+    per_frame: list[tuple[int, np.ndarray]] = []
+    for frame, msg in zip(frames, msgs):
+        if not msg.valid or msg.pixel is None:
+            continue
+        r = inner * math.sqrt(max(float(msg.area_px), 1.0) / math.pi)
+        try:
+            px = disc_pixels(frame.image, msg.pixel[0], msg.pixel[1], max(r, 2.0))
+        except ValueError:
+            continue
+        px = px[_in_range(px, wide_lo, wide_hi)]
+        if len(px):
+            per_frame.append((frame.seq, px))
+    if not per_frame:
+        return None
+    pooled = np.concatenate([p for _, p in per_frame])
+    lo, hi = propose_hsv(pooled)
+    worst, worst_seq = 1.0, per_frame[0][0]
+    for seq, px in per_frame:
+        share = _in_range_share(px, lo, hi)
+        if share < worst:
+            worst, worst_seq = share, seq
+    v = pooled[:, 2].astype(np.float64)
+    margin = (float(np.percentile(v, 2)) - lo[2], hi[2] - float(np.percentile(v, 98)))
+    return RangeProposal(lo, hi, len(per_frame), worst, worst_seq, margin)
+
+
+def _in_range(px: np.ndarray, lo: HSV, hi: HSV) -> np.ndarray:
+    h, sat, val = px[:, 0].astype(int), px[:, 1].astype(int), px[:, 2].astype(int)
+    ok = (sat >= lo[1]) & (sat <= hi[1]) & (val >= lo[2]) & (val <= hi[2])
+    ok &= ((h >= lo[0]) & (h <= hi[0])) if lo[0] <= hi[0] else ((h >= lo[0]) | (h <= hi[0]))
+    return np.asarray(ok)
+
+
+def _in_range_share(px: np.ndarray, lo: HSV, hi: HSV) -> float:
+    return float(_in_range(px, lo, hi).mean())

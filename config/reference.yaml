@@ -53,6 +53,7 @@ detect:
   edge_fit: true  # a blob cut by the image edge: centre from the ellipse fitted to its uncut outline
   merged_fit: true  # a blob too big or not round: look for the load's rim in its outline (merged with a patch)
   coarse: true  # full-frame search: find candidate regions on a half-size image first
+  adaptive: false  # re-centre the V window on the load's own pixels of confident detections (auto-exposure, clouds; docs/vision.md); off until the benchmark shows it helps
   min_score: 0.3  # [0.0..1.0] accept the best blob whose score (size x shape x distance to the prediction, each a soft gate that is 0.5 at its key's value) is at least this; the message's confidence
 control:
   rate_hz: 100.0  # [1.0..1000.0] control loop rate

@@ -202,6 +202,11 @@ class DetectConfig:
     coarse: bool = key(
         True, doc="full-frame search: find candidate regions on a half-size image first"
     )
+    adaptive: bool = key(
+        False,
+        doc="re-centre the V window on the load's own pixels of confident detections "
+        "(auto-exposure, clouds; docs/vision.md); off until the benchmark shows it helps",
+    )
     min_score: float = key(
         0.3,
         lo=0.0,

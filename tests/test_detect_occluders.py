@@ -144,3 +144,19 @@ def test_the_tracker_counts_misses_by_gate() -> None:
         tracker.process(Frame(scene(CENTRE, hidden=0.6, seed=seq), seq, seq * 33_000_000))
     gates = tracker.counters["misses_by_gate"]
     assert sum(gates.values()) == 3 and set(gates) <= set(FACTORS)
+
+
+def test_adaptive_window_follows_the_load_and_stays_in_reach() -> None:
+    """``detect.adaptive``: a load brighter than the configured V bound (overexposed) moves
+    the window up, a highlight on it does not, and the window never leaves the reach."""
+    from loadcam.detect.adaptive import ADAPT_REACH_V, adapted, learn
+
+    params = dataclasses.replace(BLACK, hsv_hi=[179, 255, 60], adaptive=True)
+    img = scene(CENTRE, load=(70, 70, 70), highlight=0.1)
+    window = None
+    for _ in range(10):
+        window = learn(window, img, CENTRE, R, adapted(params, window))
+    moved = adapted(params, window)
+    assert 60 < moved.hsv_hi[2] <= 60 + ADAPT_REACH_V
+    assert detect(img, moved, Hint(None, R)).found
+    assert adapted(params, None) is params

@@ -31,6 +31,7 @@ from typing import Any
 
 from loadcam.config import Config, DetectConfig
 from loadcam.detect import DetectResult, Hint, detect, weakest_gate
+from loadcam.detect.adaptive import ADAPT_MIN_CONFIDENCE, VWindow, adapted, learn
 from loadcam.geometry import (
     camera_from_config,
     expected_radius_px,
@@ -134,6 +135,7 @@ class Tracker:
         # per gate: how often the closest rejected blob of a missed frame fell to it
         self.gate_misses: Counter[str] = Counter()
         self.last_result: DetectResult | None = None
+        self._v_window: VWindow | None = None  # detect.adaptive's learnt V range
 
     # ------------------------------------------------------------------ settings
     def update_detect(self, params: DetectConfig) -> None:
@@ -241,7 +243,20 @@ class Tracker:
             result = DetectResult(False, None, 0.0, "image_size", detail=why)
         else:
             hint = self.hint(frame, att, gimbal)
-            result = detect(frame.image, self.detect_cfg, hint)
+            params = self.detect_cfg
+            if params.adaptive:
+                params = adapted(params, self._v_window)
+            result = detect(frame.image, params, hint)
+            if (
+                params.adaptive
+                and result.found
+                and result.pixel is not None
+                and result.confidence >= ADAPT_MIN_CONFIDENCE
+                and hint.expected_radius_px
+            ):
+                self._v_window = learn(
+                    self._v_window, frame.image, result.pixel, hint.expected_radius_px, params
+                )
         self.last_result = result
         if result.roi is not None:
             self.roi_frames += 1

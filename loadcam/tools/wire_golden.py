@@ -66,6 +66,10 @@ WIRE_CASES: list[tuple[str, dict[str, Any]]] = [
     ("control/manual", {"rc_us": {"roll": 1500, "pitch": 1500, "yaw": 1500, "throttle": 1100,
                                   "aux": [1800, 1000]}}),
     ("config/detect", {"hsv_lo": [0, 0, 0], "hsv_hi": [179, 255, 60], "min_area_px": 40}),
+    ("load", {"seq": 9, "t_capture_ns": 189666667, "valid": True, "pixel": [331.7, 383.95],
+              "area_px": 2388.0, "confidence": 0.8731, "load_ned_m": [0.225177, 0.127717, 0.965911],
+              "swing_rad": [0.131461, 0.229033], "latency_ms": 5.0, "reason": "ok",
+              "attitude_stale": False, "roi": True, "gimbal_rad": [0.0, 0.0]}),
 ]  # fmt: skip
 
 

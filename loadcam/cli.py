@@ -1,4 +1,4 @@
-"""The ``loadcam`` command line (DESIGN.md §6): one entry point, one module per sub-command.
+"""The ``loadcam`` command line (docs/design.md §6): one entry point, one module per sub-command.
 
 Each sub-command module provides ``add_arguments(parser)`` and ``run(args) -> int``. Modules
 are imported only when their sub-command runs, so ``loadcam --help`` and a sub-command's

@@ -6,7 +6,7 @@ Every key is a dataclass field with a default and, where it has one, a range
 Unknown keys and out-of-range values raise :class:`ConfigError`, which names the key, the
 value and what is allowed.
 
-Sections (DESIGN.md §5): ``vehicle``, ``camera``, ``mount``, ``load``, ``detect``,
+Sections (docs/design.md §5): ``vehicle``, ``camera``, ``mount``, ``load``, ``detect``,
 ``control``, plus ``capture``, ``bus``, ``fc``, ``blackbox`` and ``estimate`` beside them.
 """
 

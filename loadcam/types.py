@@ -1,6 +1,6 @@
 """Small data types shared by several parts of loadcam.
 
-Frames: attitude is ZYX Euler in rad, loadcam's convention (DESIGN.md §2): roll positive
+Frames: attitude is ZYX Euler in rad, loadcam's convention (docs/design.md §2): roll positive
 right side down, pitch positive nose UP, yaw clockwise from north, NED earth frame,
 ``ned_from_body = Rz(yaw) Ry(pitch) Rx(roll)``.
 """

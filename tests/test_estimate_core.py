@@ -79,7 +79,7 @@ def test_predictor_follows_the_simulator_driven_by_the_vehicle_acceleration():
         acc = (state.vehicle_vel - v_prev) / 0.01
         v_prev = state.vehicle_vel
         p = pendulum.predict(p, T0 + k * 10_000_000, (acc[0], acc[1], acc[2]), L)
-        about_n, about_e = ph.swing_angles(state.load_vector)  # DESIGN: [about north, about east]
+        about_n, about_e = ph.swing_angles(state.load_vector)  # [about north, about east]
         est = pendulum.angles(p)
         errs.append(max(abs(est[0] - about_e), abs(est[1] - about_n)))
         swings.append(max(abs(about_e), abs(about_n)))

@@ -1,4 +1,4 @@
-"""Geometry: camera round trips, load round trips, sign conventions (DESIGN.md §2-3)."""
+"""Geometry: camera round trips, load round trips, sign conventions (docs/design.md §2-3)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Rendered recordings: the pendulum, ``loadcam render`` and the DESIGN §4 format."""
+"""Rendered recordings: the pendulum, ``loadcam render`` and the docs/design.md §4 format."""
 
 from __future__ import annotations
 

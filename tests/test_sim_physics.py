@@ -192,7 +192,7 @@ def test_rc_deflection_as_firmware_reads_it(rc: float, deadband: float, expected
 
 
 def test_swing_angle_convention() -> None:
-    """DESIGN §3: a load hanging east of the attachment -> positive about-north angle."""
+    """docs/design.md §3: a load hanging east of the attachment -> positive about-north angle."""
     v = ph.load_vector_from_swing((0.2, -0.1), 1.5)
     assert np.linalg.norm(v) == pytest.approx(1.5)
     assert v[1] > 0 and v[0] < 0

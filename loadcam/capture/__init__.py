@@ -1,8 +1,8 @@
-"""Frame sources (DESIGN.md §6): ``open_source(spec, cfg)`` gives an iterable
+"""Frame sources (docs/design.md §6): ``open_source(spec, cfg)`` gives an iterable
 :class:`FrameSource` of :class:`loadcam.types.Frame`.
 
 Specs: ``camera:N`` or ``camera:/dev/videoN`` (live V4L2 camera), ``video:PATH``,
-``frames:DIR`` (a recording, DESIGN.md §4), ``sim`` (rendered frames of a swinging load;
+``frames:DIR`` (a recording, docs/design.md §4), ``sim`` (rendered frames of a swinging load;
 ``sim?frames=N&seed=S&fast=1``), ``zenoh:KEY`` (frames from the bus; provided by
 ``loadcam.capture.zenoh_source.open_zenoh_source(key, cfg)``, imported only for it).
 """

@@ -1,4 +1,4 @@
-"""Finite sources: a recording folder (``frames:DIR``, DESIGN.md §4) and a video file
+"""Finite sources: a recording folder (``frames:DIR``, docs/design.md §4) and a video file
 (``video:PATH``). Their frames carry the recording's own ``t_capture_ns`` (``live`` is
 False)."""
 

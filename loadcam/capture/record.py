@@ -1,5 +1,5 @@
 """``loadcam record --source SRC --out DIR [--frames N]``: write a recording folder
-(DESIGN.md §4): one image per frame, ``meta.jsonl`` (seq, t_capture_ns, and attitude_rad,
+(docs/design.md §4): one image per frame, ``meta.jsonl`` (seq, t_capture_ns, and attitude_rad,
 gimbal_rad, truth when the source knows them) and the ``config.yaml`` in use."""
 
 from __future__ import annotations

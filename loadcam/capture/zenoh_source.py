@@ -1,4 +1,4 @@
-"""``zenoh:KEY`` frame source: camera frames published on the bus (DESIGN.md §3 ``camera/frame``).
+"""``zenoh:KEY`` frame source: camera frames published on the bus (docs/design.md §3 ``camera/frame``).
 
     zenoh:loadcam/sim1/camera/frame            frames until the source is closed
     zenoh:loadcam/sim1/camera/frame?idle_s=5   ... or until 5 s pass without a frame

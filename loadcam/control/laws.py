@@ -1,6 +1,6 @@
 """Position controller with dynamic inversion (thesis §4.3, eqs 4.13-4.22), pure functions.
 
-Frames and signs (DESIGN.md §2): positions and accelerations in NED (x north, y east,
+Frames and signs (docs/design.md §2): positions and accelerations in NED (x north, y east,
 z down), attitude in loadcam's convention (roll positive right side down, pitch positive
 nose UP, yaw clockwise from north). Thrust points along body -z, so for small angles the
 horizontal acceleration in the heading frame (forward, right) is

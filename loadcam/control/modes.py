@@ -1,7 +1,7 @@
 """Flight modes as data (thesis table 7.5), plus the internal failsafe.
 
 One controller serves every mode; a mode only says which parts of it run. The modes a
-pilot or the ground can select are DESIGN.md §3's ``control/mode`` names; ``failsafe`` is
+pilot or the ground can select are docs/design.md §3's ``control/mode`` names; ``failsafe`` is
 entered by the controller itself (pose lost, manual input lost) and left by a pilot's
 stick input, a mode request, or the pose coming back (to ``position_hold``).
 """

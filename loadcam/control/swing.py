@@ -2,7 +2,7 @@
 
 Swing angles here are the cable's tilt towards each earth axis, rad:
 ``angle_n = atan2(load_n, load_d)`` (positive when the load hangs north of the attachment
-point; DESIGN's ``swing_rad[1]``) and ``angle_e = atan2(load_e, load_d)`` (``swing_rad[0]``).
+point; design.md's ``swing_rad[1]``) and ``angle_e = atan2(load_e, load_d)`` (``swing_rad[0]``).
 
 Pendulum filter. Each horizontal axis is a linear pendulum driven by the attachment point's
 acceleration ``a`` (NED, from the vehicle's thrust tilt):

@@ -12,7 +12,7 @@ ratio of the second moments, and the RMS distance of the outline from its fitted
 (a projected sphere is an ellipse; irregular dark patches, crosses, bars and a load merged
 with a patch are not), so dark patches and shadows are rejected. The centroid comes from
 the image moments of the blob's filled region (m10/m00, m01/m00): pixel coordinates with
-the origin at the top-left pixel's centre (DESIGN.md §2), sub-pixel. The original code
+the origin at the top-left pixel's centre (docs/design.md §2), sub-pixel. The original code
 reported the bounding box corner. A blob cut by the image edge takes the centre of the
 ellipse fitted to its uncut outline instead (``edge_fit``): the visible part's centroid is
 pulled into the image.

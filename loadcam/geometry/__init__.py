@@ -1,6 +1,6 @@
 """Geometry: rotations, camera models, mounting and pixel <-> load vector (no cv2 here).
 
-Frames (DESIGN.md §2): NED earth, FRD body, OpenCV camera (x right, y down, z optical axis).
+Frames (docs/design.md §2): NED earth, FRD body, OpenCV camera (x right, y down, z optical axis).
 ``calibrate`` (the ``loadcam calibrate`` command) lives beside these and is not imported here.
 """
 

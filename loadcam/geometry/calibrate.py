@@ -1,14 +1,14 @@
 """``loadcam calibrate``: pinhole intrinsics and distortion from chessboard images.
 
 Image frame: pixel ``(u, v)``, u right, v down, origin at the centre of the top-left pixel
-(OpenCV's convention, DESIGN.md §2). The board frame is the chessboard plane: x along the
+(OpenCV's convention, docs/design.md §2). The board frame is the chessboard plane: x along the
 columns of inner corners, y along the rows, z = 0 on the board, in metres.
 
 The board is given as ``COLSxROWS`` **inner corners** (what ``cv2.findChessboardCorners``
 calls the pattern size: a board of 10 x 7 squares has 9 x 6 inner corners). Corners are
 refined with ``cv2.cornerSubPix`` and the camera solved with ``cv2.calibrateCamera``
 (OpenCV's model: k1 k2 p1 p2 k3). The result is written as the ``camera`` section of a
-vehicle config (DESIGN.md §5): ``model: pinhole``, ``image_size``, ``camera_matrix``,
+vehicle config (docs/design.md §5): ``model: pinhole``, ``image_size``, ``camera_matrix``,
 ``dist_coeffs``.
 """
 

@@ -1,7 +1,7 @@
 """Pixel <-> load position (pure math, no cv2).
 
 The load position is the vector from the cable attachment point to the load centre, NED, m
-(DESIGN.md §2). The camera sits at ``mount.camera_from_attachment_m`` (body FRD) from the
+(docs/design.md §2). The camera sits at ``mount.camera_from_attachment_m`` (body FRD) from the
 attachment point. A pixel's ray from the camera is intersected exactly with the sphere of
 radius ``load.cable_length_m`` around the attachment point, taking the far (lower)
 intersection: with the camera inside the sphere that is the only one ahead of the camera.

@@ -2,7 +2,7 @@
 
 Frames: camera (OpenCV: x right, y down in the image, z optical axis), body FRD, earth NED.
 
-Default mounting (DESIGN.md §2): the camera looks down with the image top towards the nose,
+Default mounting (docs/design.md §2): the camera looks down with the image top towards the nose,
 so with a level gimbal ``camera x = body y``, ``camera y = -body x``, ``camera z = body z``.
 ``camera.rotation_about_axis_deg`` turns the camera about its optical axis from there
 (positive = right-handed about camera +z, i.e. image x turning towards image y). The gimbal

@@ -1,6 +1,6 @@
 """Rotation matrices (pure numpy / plain math, no cv2).
 
-Frames (DESIGN.md §2): earth NED (x north, y east, z down), body FRD (x forward, y right,
+Frames (docs/design.md §2): earth NED (x north, y east, z down), body FRD (x forward, y right,
 z down). Attitude is ZYX Euler in rad, pitch positive nose UP::
 
     ned_from_body = Rz(yaw) @ Ry(pitch) @ Rx(roll)

@@ -4,7 +4,7 @@
     loadcam fc-info --fc tcp://127.0.0.1:5761 --json
     loadcam fc-info --fc sim --watch --count 20
 
-Attitude is printed in loadcam's convention (pitch positive nose up, DESIGN §2), RC in
+Attitude is printed in loadcam's convention (pitch positive nose up, docs/design.md §2), RC in
 the FC's internal order (roll, pitch, yaw, throttle, aux…). A port that stays silent ends
 the command with a one-line reason and exit code 2 within ``--timeout``.
 """

@@ -540,7 +540,7 @@ def parse_rcmap(rcmap: str) -> tuple[int, int, int, int]:
 @dataclass(frozen=True)
 class RcCommand:
     """Sticks and switches to send, µs, in loadcam's internal order (roll, pitch, yaw,
-    throttle, aux1, aux2, …). Stick sense (DESIGN §2): roll high = roll right, pitch high =
+    throttle, aux1, aux2, …). Stick sense (docs/design.md §2): roll high = roll right, pitch high =
     nose down, yaw high = clockwise, throttle high = climb. Values are rounded to whole µs
     and must lie in 1000..2000; at most 18 channels in all."""
 

@@ -1,4 +1,4 @@
-"""Byte transports for the MSP link, chosen by one URL (DESIGN §6).
+"""Byte transports for the MSP link, chosen by one URL (docs/design.md §6).
 
 * ``serial:///dev/ttyUSB0?baud=115200`` — a UART or USB VCP through pyserial (a pty slave
   path works the same way); opened exclusively, since a serial port has one owner.

@@ -1,4 +1,4 @@
-"""``loadcam render``: write a rendered recording (DESIGN.md §4) with ground truth.
+"""``loadcam render``: write a rendered recording (docs/design.md §4) with ground truth.
 
     loadcam render --out DIR --kind {swing,hard,fixed,random} --frames N --seed S [--config FILE]
 

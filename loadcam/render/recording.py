@@ -1,4 +1,4 @@
-"""Rendered recordings (DESIGN.md §4): scripted scene sequences and the folder writer.
+"""Rendered recordings (docs/design.md §4): scripted scene sequences and the folder writer.
 
 Kinds:
 

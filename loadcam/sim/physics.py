@@ -1,7 +1,7 @@
 """Slung-load multirotor physics: two point masses on a massless inelastic cable, flown
 through a flight controller's angle mode. Pure numpy and math: no I/O, no clocks.
 
-Frames and units (DESIGN.md §2): NED earth frame (x north, y east, z down), metres,
+Frames and units (docs/design.md §2): NED earth frame (x north, y east, z down), metres,
 seconds, radians. Attitude is loadcam's ZYX Euler (roll right-down +, pitch nose-UP +, yaw
 clockwise from north), ``ned_from_body = Rz(yaw) Ry(pitch) Rx(roll)``. The ground is the
 plane z = 0; height above ground is ``-z``.
@@ -194,7 +194,7 @@ class SimState:
 
     @property
     def load_vector(self) -> np.ndarray:
-        """Attachment point -> load, NED m (DESIGN §2's load position)."""
+        """Attachment point -> load, NED m (docs/design.md §2's load position)."""
         return self.x[L_POS] - self.x[Q_POS]
 
 
@@ -207,7 +207,7 @@ def initial_state(
     hovering: bool = True,
 ) -> SimState:
     """The vehicle at rest at ``vehicle_pos_ned_m``, level, the load on a taut cable tilted
-    by ``swing_rad`` ([about north, about east], DESIGN §3) and, if ``hovering``, the motors
+    by ``swing_rad`` ([about north, about east], docs/design.md §3) and, if ``hovering``, the motors
     already at hover thrust."""
     x = np.zeros(N_STATE)
     x[Q_POS] = vehicle_pos_ned_m
@@ -239,7 +239,7 @@ def load_vector_from_swing(swing_rad: tuple[float, float], cable_length_m: float
 
 
 def swing_angles(load_vector_ned: np.ndarray) -> tuple[float, float]:
-    """DESIGN §3 swing: ``[atan2(e, d), atan2(n, d)]`` (rad)."""
+    """docs/design.md §3 swing: ``[atan2(e, d), atan2(n, d)]`` (rad)."""
     n, e, d = (float(v) for v in load_vector_ned)
     return math.atan2(e, d), math.atan2(n, d)
 

@@ -7,7 +7,7 @@ references use it), simulated time ``t_sim_s`` (behind ``t_s`` by the pauses the
 for a stalled process), host time ``t_ns`` (CLOCK_MONOTONIC, the clock the camera frames
 are stamped with), scenario
 ``phase`` (setup, settle, manoeuvre, after, disarm), flags, the vehicle's position and velocity
-(NED m, m/s), the load vector (attachment -> load, NED m), swing angles (rad, DESIGN §3;
+(NED m, m/s), the load vector (attachment -> load, NED m), swing angles (rad, docs/design.md §3;
 ``swing_deg`` = the cable's angle from the vertical), attitude (rad), thrust and cable
 tension (N), the RC the flight controller acts on (µs, internal order) and the
 scenario's reference position (NED m), and how far the physics was behind the host clock
@@ -288,7 +288,7 @@ def controller_figures(
     ee = np.array([e[2] for e in est])
 
     def rms_at(shift_ns: float) -> float:
-        # the black box's swing_n is the tilt towards north, atan2(n, d): DESIGN's
+        # the black box's swing_n is the tilt towards north, atan2(n, d): design.md's
         # swing_rad[1] (about east); swing_e is swing_rad[0] (loadcam.control.swing)
         tn = np.interp(t_est - shift_ns, truth["t_ns"], truth["swing_e_rad"])
         te = np.interp(t_est - shift_ns, truth["t_ns"], truth["swing_n_rad"])

@@ -13,7 +13,7 @@ Per run (``run_scenario``):
   ``OUT/control.log``;
 * the scenario script (:mod:`loadcam.sim.scenarios`) driven on the simulated clock through
   the controller's public inputs only (``control/mode``, ``control/setpoint``,
-  ``control/trajectory``, ``control/arm`` puts, DESIGN §3);
+  ``control/trajectory``, ``control/arm`` puts, docs/design.md §3);
 * the logs ``truth.csv``, ``track.csv``, ``scenario.json`` and the figures recomputed from
   them (:func:`loadcam.sim.report.scenario_figures`);
 * the children are always torn down (disarm put, SIGINT, then SIGKILL after a grace

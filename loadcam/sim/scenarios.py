@@ -226,7 +226,7 @@ Vec3 = tuple[float, float, float]
 
 @dataclass(frozen=True)
 class Put:
-    """Publish ``fields`` on ``topic`` (a ground command, DESIGN §3)."""
+    """Publish ``fields`` on ``topic`` (a ground command, docs/design.md §3)."""
 
     topic: str
     fields: dict[str, Any]

@@ -19,7 +19,7 @@ vertical speed.
   velocity and yaw (a motion-capture stand-in), stamped at the state's instant.
 * ``sim/truth`` at ``sim.truth_rate_hz``: ``t_sim_s``, ``vehicle_pos_ned_m``,
   ``vehicle_vel_ned_m_s``, ``load_ned_m`` (attachment -> load), ``load_pos_ned_m``,
-  ``swing_rad`` (DESIGN §3), ``swing_deg`` (from the vertical), ``attitude_rad``,
+  ``swing_rad`` (docs/design.md §3), ``swing_deg`` (from the vertical), ``attitude_rad``,
   ``thrust_n``, ``tension_n``, ``slack``, ``rc_us`` [roll, pitch, yaw, throttle], ``armed``,
   ``failsafe``, ``held``, ``phase``, ``ref_ned_m``; the same row goes to ``truth.csv``.
 * ``camera/frame`` at ``camera.fps``: the true state at the capture instant is rendered

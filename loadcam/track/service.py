@@ -1,5 +1,5 @@
 """The tracker on the bus: ``load`` per frame, ``status``, ``preview``, attitude in, live
-``detect`` settings (DESIGN.md §3).
+``detect`` settings (docs/design.md §3).
 
 :class:`TrackService` wraps a :class:`loadcam.track.pipeline.Tracker` and a
 :class:`loadcam.bus.session.Bus`:

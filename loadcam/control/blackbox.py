@@ -22,7 +22,7 @@ import io
 import math
 import os
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -277,8 +277,3 @@ def number(row: dict[str, str], column: str) -> float:
     """A numeric cell, NaN when empty."""
     v = row.get(column, "")
     return float(v) if v else math.nan
-
-
-def iter_rows(paths: list[Path]) -> Iterator[dict[str, str]]:
-    for path in paths:
-        yield from read_log(path).rows

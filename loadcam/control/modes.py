@@ -84,21 +84,6 @@ MODE_TABLE: dict[str, ModeSpec] = {  # keyed by Mode (a str)
 assert set(MODE_TABLE) == set(Mode)
 assert all(MODE_TABLE[m].selectable == (m in SELECTABLE_MODES) for m in Mode)
 
-# Causes of a mode change, as published in control/state and logged.
-CAUSES = (
-    "startup",
-    "bus",  # control/mode
-    "rc_switch",  # the RC mode-switch channel moved to another position
-    "stick_override",  # pilot sticks moved beyond the deadband in an automatic mode
-    "pose_stale",  # no usable pose within pose_timeout_s (or only jumps)
-    "pose_restored",
-    "manual_stale",  # control/manual lost while flying manual from a ground joystick
-    "manual_restored",
-    "link_restored",  # the FC link came back: never straight into a trajectory
-    "fc_disarmed",  # (arm events) the FC disarmed by itself: loadcam follows
-    "fc_refused_arm",  # (arm events) the FC did not arm within arm_confirm_s
-)
-
 
 def switch_band(value_us: float, n_positions: int) -> int:
     """Which of ``n_positions`` evenly split bands of 1000..2000 µs a switch value is in."""

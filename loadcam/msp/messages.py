@@ -665,20 +665,3 @@ def multiple_msp_replies(commands: Sequence[int], payload: bytes) -> dict[int, b
         out[c] = bytes(payload[pos + 1 : pos + 1 + size])
         pos += 1 + size
     return out
-
-
-MESSAGE_TYPES: dict[int, type] = {
-    Cmd.API_VERSION: ApiVersion,
-    Cmd.FC_VARIANT: FcVariant,
-    Cmd.FC_VERSION: FcVersion,
-    Cmd.STATUS: Status,
-    Cmd.STATUS_EX: Status,
-    Cmd.RAW_IMU: RawImu,
-    Cmd.MOTOR: Motor,
-    Cmd.RC: Rc,
-    Cmd.RAW_GPS: RawGps,
-    Cmd.ATTITUDE: MspAttitude,
-    Cmd.ALTITUDE: Altitude,
-    Cmd.ANALOG: Analog,
-    Cmd.SET_RAW_RC: SetRawRc,
-}

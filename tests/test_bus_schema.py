@@ -88,3 +88,17 @@ def test_required_fields_are_the_ones_without_a_default():
     )  # fmt: skip
     assert topics.TOPICS["vehicle/pose"].required == ("pos_ned_m", "yaw_rad")
     assert topics.TOPICS["control/mode"].required == ("mode",)
+
+
+def test_topic_rates_follow_the_config():
+    from loadcam.bus.session import LatestSlot
+    from loadcam.config import Config, from_dict
+
+    cfg = from_dict(Config, {"camera": {"fps": 60.0}, "bus": {"status_hz": 5.0}})
+    rates = topics.rates(cfg)
+    assert rates["load"] == 60.0 and rates["status"] == 5.0
+    assert rates["control/state"] == cfg.control.state_hz
+    assert topics.rates(Config())["load"] == 30.0
+    assert topics.stale_after_s("status", cfg) == pytest.approx(0.6)
+    assert topics.stale_after_s("control/mode", cfg) == float("inf")
+    assert LatestSlot("load", rate_hz=rates["load"]).stale_after_s == pytest.approx(0.05)

@@ -119,7 +119,7 @@ COLUMNS = (
 )
 
 
-def vehicle_row(view: VehicleView, now_ns: int) -> list[str]:
+def vehicle_row(view: VehicleView, now_ns: int, stale_after_s: float = STALE_AFTER_S) -> list[str]:
     load = view.latest.get("load", {})
     track = view.status.get("track", {})
     control = view.status.get("control", {})
@@ -138,7 +138,7 @@ def vehicle_row(view: VehicleView, now_ns: int) -> list[str]:
     if state.get("armed") or control.get("armed"):
         mode = f"{mode}*"
     age_s = (now_ns - view.last_rx_ns) / 1e9
-    heard = f"STALE {age_s:.0f}s" if age_s > STALE_AFTER_S else f"{age_s:.1f}s ago"
+    heard = f"STALE {age_s:.0f}s" if age_s > stale_after_s else f"{age_s:.1f}s ago"
     return [
         view.vehicle_id,
         detect,
@@ -153,12 +153,15 @@ def vehicle_row(view: VehicleView, now_ns: int) -> list[str]:
     ]
 
 
-def render_table(fleet: Fleet, now_ns: int, *, footer: str = "") -> str:
+def render_table(
+    fleet: Fleet, now_ns: int, *, footer: str = "", stale_after_s: float = STALE_AFTER_S
+) -> str:
+    """The fleet table; a vehicle unheard for ``stale_after_s`` (3 status periods) is STALE."""
     """The whole table as plain text (one line per vehicle, sorted by id)."""
     header = "  ".join(name.ljust(width) for name, width in COLUMNS).rstrip()
     lines = [header, "-" * len(header)]
     for vid in sorted(fleet.vehicles):
-        cells = vehicle_row(fleet.vehicles[vid], now_ns)
+        cells = vehicle_row(fleet.vehicles[vid], now_ns, stale_after_s)
         lines.append("  ".join(c[:w].ljust(w) for c, (_, w) in zip(cells, COLUMNS)).rstrip())
     if not fleet.vehicles:
         lines.append("(no vehicle heard yet)")
@@ -260,6 +263,7 @@ def run(args: argparse.Namespace) -> int:
     record_dir = _out_dir(args.record, "--record")
     cfg = config_from_args(load_config(args.config), args)
     bus = open_bus(cfg)
+    stale_s = topics.stale_after_s("status", cfg)  # the fleet's bus.status_hz
     pattern = f"{topics.PREFIX}/{args.vehicle or '*'}/**"
     record: IO[str] | None = None
     try:
@@ -292,11 +296,11 @@ def run(args: argparse.Namespace) -> int:
                 now = now_ns()
                 if not args.json and now >= next_draw:
                     next_draw = now + redraw_ns
-                    _draw(fleet, now, bus.counters.snapshot(), tty)
+                    _draw(fleet, now, bus.counters.snapshot(), tty, stale_s)
         except KeyboardInterrupt:
             pass
         if not args.json:
-            _draw(fleet, now_ns(), bus.counters.snapshot(), False)
+            _draw(fleet, now_ns(), bus.counters.snapshot(), False, stale_s)
     finally:
         if record is not None:
             record.close()
@@ -304,10 +308,12 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _draw(fleet: Fleet, now: int, counters: dict[str, Any], tty: bool) -> None:
+def _draw(
+    fleet: Fleet, now: int, counters: dict[str, Any], tty: bool, stale_after_s: float
+) -> None:
     dropped = ", ".join(f"{k} {v}" for k, v in sorted(counters["dropped"].items())) or "none"
     footer = f"{fleet.messages} messages; dropped: {dropped}"
-    text = render_table(fleet, now, footer=footer)
+    text = render_table(fleet, now, footer=footer, stale_after_s=stale_after_s)
     print((CLEAR + text) if tty else text + "\n", flush=True)
 
 

@@ -36,6 +36,7 @@ import collections
 import contextlib
 import json
 import logging
+import math
 import re
 import threading
 import weakref
@@ -311,9 +312,12 @@ class LatestSlot:
     ``is_stale()`` compares the age with the topic table's rate (3 periods by default), so
     every consumer judges freshness the same way."""
 
-    def __init__(self, topic: str, *, stale_periods: float = 3.0) -> None:
+    def __init__(
+        self, topic: str, *, stale_periods: float = 3.0, rate_hz: float | None = None
+    ) -> None:
         self.topic = topic
-        self.stale_after_s = topics.TOPICS[topic].stale_after_s(stale_periods)
+        rate = topics.TOPICS[topic].rate_hz if rate_hz is None else rate_hz
+        self.stale_after_s = math.inf if rate <= 0 else stale_periods / rate
         self._cond = threading.Condition()
         self._item: Received | None = None
         self.count = 0
@@ -464,6 +468,7 @@ class Bus:
         *,
         own_session: bool = True,
         command_rate_hz: float = _BUS_DEFAULTS.command_rate_hz,
+        rates: dict[str, float] | None = None,
         command_burst: int = _BUS_DEFAULTS.command_burst,
         max_message_bytes: int = _BUS_DEFAULTS.max_message_bytes,
     ) -> None:
@@ -478,6 +483,7 @@ class Bus:
         self.vehicle_id = vehicle_id
         self.counters = Counters()
         self.command_rate_hz = float(command_rate_hz)
+        self.rates: dict[str, float] = dict(rates or {})  # expected topic rates (topics.rates)
         self.command_burst = int(command_burst)
         self.max_message_bytes = int(max_message_bytes)
         self._own_session = own_session
@@ -604,7 +610,7 @@ class Bus:
 
     def latest(self, topic: str, vehicle_id: str | None = None) -> LatestSlot:
         """A slot holding the newest valid message of ``topic`` (this vehicle by default)."""
-        slot = LatestSlot(topic)
+        slot = LatestSlot(topic, rate_hz=self.rates.get(topic))
         self._subscribe(self.key(topic, vehicle_id), _Sink(slot=slot), topic)
         return slot
 
@@ -861,6 +867,7 @@ def open_bus(cfg: Config, args: argparse.Namespace | None = None) -> Bus:
         open_session(cfg.bus),
         cfg.vehicle.id,
         command_rate_hz=cfg.bus.command_rate_hz,
+        rates=topics.rates(cfg),
         command_burst=cfg.bus.command_burst,
         max_message_bytes=cfg.bus.max_message_bytes,
     )

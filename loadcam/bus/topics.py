@@ -16,6 +16,7 @@ from typing import Any
 import msgspec
 
 from loadcam import schema
+from loadcam.config import Config
 from loadcam.errors import MessageError as MessageError  # re-exported
 from loadcam.schema import SCHEMA, Message
 from loadcam.timing import now_ns
@@ -31,6 +32,7 @@ class Topic:
     # The message type; None for a JSON object checked elsewhere (config/detect: the config).
     type: type[Message] | None = None
     json: bool = True  # False: binary payload (camera frames, preview JPEG)
+    rate_key: str = ""  # the config key that sets the rate ("section.key"), if one does
 
     @property
     def required(self) -> tuple[str, ...]:
@@ -44,22 +46,40 @@ class Topic:
 TOPICS: dict[str, Topic] = {
     t.name: t
     for t in (
-        Topic("load", 30.0, schema.Load),
-        Topic("status", 2.0, schema.Status),
+        Topic("load", 30.0, schema.Load, rate_key="camera.fps"),
+        Topic("status", 2.0, schema.Status, rate_key="bus.status_hz"),
         Topic("preview", 0.0, json=False),
-        Topic("vehicle/attitude", 100.0, schema.VehicleAttitude),
+        Topic("vehicle/attitude", 100.0, schema.VehicleAttitude, rate_key="control.rate_hz"),
         Topic("vehicle/pose", 100.0, schema.VehiclePose),
         Topic("sim/truth", 100.0, schema.SimTruth),
-        Topic("control/state", 20.0, schema.ControlState),
+        Topic("control/state", 20.0, schema.ControlState, rate_key="control.state_hz"),
         Topic("control/mode", 0.0, schema.ModeCommand),
         Topic("control/setpoint", 0.0, schema.SetpointCommand),
         Topic("control/trajectory", 0.0, schema.TrajectoryCommand),
         Topic("control/arm", 0.0, schema.ArmCommand),
         Topic("control/manual", 20.0, schema.ManualCommand),
         Topic("config/detect", 0.0),
-        Topic("camera/frame", 30.0, json=False),
+        Topic("camera/frame", 30.0, json=False, rate_key="camera.fps"),
     )
 }
+
+
+def rates(cfg: Config) -> dict[str, float]:
+    """Each streamed topic's expected rate under ``cfg`` (the table's where no key sets it)."""
+    out = {}
+    for name, t in TOPICS.items():
+        rate = t.rate_hz
+        if t.rate_key:
+            section, key = t.rate_key.split(".")
+            rate = float(getattr(getattr(cfg, section), key))
+        out[name] = rate
+    return out
+
+
+def stale_after_s(topic: str, cfg: Config | None = None, periods: float = 3.0) -> float:
+    """How old ``topic``'s newest message may be before it is stale (``periods`` periods)."""
+    rate = TOPICS[topic].rate_hz if cfg is None else rates(cfg)[topic]
+    return math.inf if rate <= 0 else periods / rate
 
 
 def key_for(vehicle_id: str, topic: str) -> str:

@@ -229,8 +229,9 @@ def variation_scene(rng: np.random.Generator, i: int) -> tuple[Config, Scene, di
         cable_rgb=CORDS[cord],
         cable_diameter_m=float(rng.uniform(0.002, 0.008)),
         load_bgr=LOAD_COLOURS[load],
-        load_gloss=float(rng.uniform(0.6, 1.5)) if glossy else 0.0,
-        load_shininess=float(rng.uniform(12.0, 60.0)),
+        # the range: a highlight up to ~15 % of the disc
+        load_gloss=float(rng.uniform(0.5, 1.2)) if glossy else 0.0,
+        load_shininess=float(rng.uniform(30.0, 80.0)),
         leg_length_m=float(rng.uniform(0.15, 0.3)) if legs else 0.0,
         leg_spread_m=float(rng.uniform(0.25, 0.35)),
         leg_bgr=(150, 150, 150) if rng.uniform() < 0.5 else (60, 60, 60),

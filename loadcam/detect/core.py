@@ -581,8 +581,8 @@ def _cut_tails(
     px1 = min(bx - x0 + bw + pad, mask.shape[1])
     py1 = min(by - y0 + bh + pad, mask.shape[0])
     blob = np.zeros((py1 - py0, px1 - px0), np.uint8)
+    # the blob with its holes filled (a highlight inside the load is the load)
     cv2.drawContours(blob, [contour], 0, 255, cv2.FILLED, offset=(-x0 - px0, -y0 - py0))
-    blob &= mask[py0:py1, px0:px1]
     k = 2 * max(2, round(0.3 * radius)) + 1
     opened = cv2.morphologyEx(blob, cv2.MORPH_OPEN, _kernel(k))
     # What the opening took must be a tail or two (a cord, a leg), not lobes all round.
@@ -665,6 +665,12 @@ def _search(
             continue
         if area > max_area:  # the polygon area is below the pixel count: safe to cut here
             best_stage = max(best_stage, _STAGE["too_big"])
+            # The load may hang on the end of something big in its colour (a dark cord
+            # widening towards the lens, a shadow): cut it off as a tail.
+            if sized and hint is not None and hint.expected_radius_px:
+                piece = _cut_tails(mask, c, hint.expected_radius_px, window, image_wh, params, hint)
+                if piece is not None and piece.area_px <= max_area:
+                    out.append(piece)
             continue
         if area > 0:
             u, v = pm["m10"] / area, pm["m01"] / area

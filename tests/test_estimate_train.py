@@ -15,7 +15,7 @@ from conftest import free_port
 
 from loadcam.bus.session import Bus, open_session
 from loadcam.config import BusConfig, Config, from_dict
-from loadcam.estimate import evaluate, model
+from loadcam.estimate import model
 from loadcam.sim import report, scenarios
 from loadcam.sim.fast import run_fast
 
@@ -78,7 +78,7 @@ def test_a_camera_off_run_flies_on_the_model_and_never_past_its_bound(
         errs = [float(r[c]) for c in ("phys_error_rad", "esn_error_rad") if r[c]]
         if r["swing_source"] != "vision" and errs and min(errs) > bound:
             assert r["swing_source"] == "none" and r["swing_n_rad"] == ""
-    fig = evaluate.camera_off_report(tmp_path, [sc.name], {})[sc.name]
+    fig = report.camera_off_report(tmp_path, [sc.name], {})[sc.name]
     assert fig["window_s"] == pytest.approx(10.0, abs=0.05)
     assert fig["share_model"] > 0.5
     # the estimate flown, against the simulator's truth: well inside the thesis' figures

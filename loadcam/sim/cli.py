@@ -167,7 +167,7 @@ def build_report(
 ) -> dict[str, Any]:
     """The report of the runs in ``out`` (figures per scenario, comparisons, targets, plots)."""
     from loadcam.sim import report
-    from loadcam.sim.scenarios import COMPARISONS
+    from loadcam.sim.scenarios import CAMERA_OFF_BASELINES, COMPARISONS
 
     rep: dict[str, Any] = {
         "scenarios": results,
@@ -185,13 +185,10 @@ def build_report(
     flown = {n: flight_summary(out / n) for n in names}
     if any(flown.values()):
         rep["firmware_in_the_loop"] = {n: f for n, f in flown.items() if f}
-    from loadcam.estimate import evaluate
-    from loadcam.sim.scenarios import CAMERA_OFF_BASELINES
-
-    camera_off = evaluate.camera_off_report(out, names, CAMERA_OFF_BASELINES)
+    camera_off = report.camera_off_report(out, names, CAMERA_OFF_BASELINES)
     if camera_off:
         rep["camera_off"] = camera_off
-    rep["targets"] = report.targets(rep) + evaluate.targets(camera_off)
+    rep["targets"] = report.targets(rep) + report.camera_off_targets(camera_off)
     if plots:
         from loadcam.plot import PlotError
 

@@ -30,7 +30,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "sim": ("loadcam.sim.cli", "fly the simulated drone with the real tracker and controller"),
     "demo": ("loadcam.sim.demo", "the built-in demonstration (the simulated step experiment)"),
     "replay": ("loadcam.control.replay", "summarise or plot a black-box log"),
-    "train": ("loadcam.estimate.train", "fit the camera-free swing model from black-box logs"),
+    "train": ("loadcam.control.train", "fit the camera-free swing model from black-box logs"),
     "bench": ("loadcam.bench", "run the speed and accuracy benchmarks"),
     "doctor": ("loadcam.doctor", "check a vehicle's camera, FC link, bus and config"),
     "keys": ("loadcam.keys", "generate TLS keys and certificates for the ground link"),

@@ -68,7 +68,8 @@ def fly(p: EstimateParams, vision_s: float, total_s: float, vel=(0.0, 0.0, 0.0))
 
 def test_vision_is_used_while_valid():
     steps = fly(params(), 2.0, 2.0)
-    assert all(c.source == "vision" and e is not None and not e.bridged for _, e, c in steps)
+    # vision's own estimate stands: no camera-free one is returned
+    assert all(c.source == "vision" and e is None for _, e, c in steps)
 
 
 def test_physics_takes_over_and_is_never_used_past_its_bound():
@@ -82,6 +83,11 @@ def test_physics_takes_over_and_is_never_used_past_its_bound():
     # sqrt(0.02^2 + (0.02 t)^2) = 0.1 at t = 4.90 s after the last vision step
     last = max(t for t, _ in used) - 0.99
     assert last == pytest.approx(math.sqrt(BOUND**2 - 0.02**2) / 0.02, abs=0.02)
+    assert all(
+        e is not None and e.age_s == pytest.approx(t - 0.99)
+        for t, e, c in after
+        if c.source == "model"
+    )
     off = [(e, c) for t, e, c in after if t > last + 1.0]
     assert off and all(e is None and c.source == "none" and c.past_bound for e, c in off)
     # and it keeps its own estimate in the log while off

@@ -33,7 +33,6 @@ COMMAND_IMPORTS = {
 CYCLES = {
     ("loadcam.bus", "loadcam.capture"),  # capture.zenoh_source <- bus.session; bus.tune -> capture
     ("loadcam.bus", "loadcam.track"),  # track.service <- bus.session; bus.tune -> track
-    ("loadcam.control", "loadcam.estimate"),  # estimate.fallback <-> control.step
 }
 # Pure modules that still import an impure package: engineer ux is moving the command
 # line and YAML out of geometry/calibrate.py (issue 14 item 3).

@@ -475,7 +475,7 @@ def _swing_source(
         return est, fallback.Choice("none" if est is None else "vision")
     st, pose = w.st, w.st.pose
     sent = st.sent
-    st_est, chosen, choice = fallback.select(
+    st_est, model, choice = fallback.select(
         st.estimator,
         p,
         w.now,
@@ -487,6 +487,11 @@ def _swing_source(
         dt=dt,
     )
     w.st = _with(st, estimator=st_est)
+    chosen = est if choice.source == "vision" else None
+    if model is not None:  # a prediction, never a measurement: flagged bridged
+        chosen = swing.SwingEstimate(
+            model.angle_n, model.angle_e, model.rate_n, model.rate_e, model.age_s, True
+        )
     if choice.source == "model":
         w.flags.add(f"swing_model_{choice.model}")
     if choice.past_bound:

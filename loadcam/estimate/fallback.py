@@ -22,11 +22,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
-from loadcam.control.swing import SwingEstimate
 from loadcam.estimate import esn, pendulum
 from loadcam.estimate import features as ft
 from loadcam.estimate.model import ModelError, SwingModel, Vehicle, load
@@ -127,6 +126,33 @@ class EstimatorState:
     last_vision_ns: int | None = None
 
 
+class VisionSwing(Protocol):
+    """The vision filter's estimate (``loadcam.control.swing.SwingEstimate`` is one)."""
+
+    @property
+    def angle_n(self) -> float: ...
+    @property
+    def angle_e(self) -> float: ...
+    @property
+    def rate_n(self) -> float: ...
+    @property
+    def rate_e(self) -> float: ...
+    @property
+    def bridged(self) -> bool: ...  # a prediction past the load timeout, not a measurement
+
+
+@dataclass(frozen=True)
+class ModelSwing:
+    """A camera-free swing estimate: angles rad, rates rad/s, and the time since the last
+    vision state (inf: none yet)."""
+
+    angle_n: float
+    angle_e: float
+    rate_n: float
+    rate_e: float
+    age_s: float
+
+
 @dataclass(frozen=True)
 class Choice:
     source: str  # vision | model | none
@@ -158,15 +184,17 @@ def select(
     p: EstimateParams,
     now_ns: int,
     *,
-    vision: SwingEstimate | None,
+    vision: VisionSwing | None,
     pose_t_ns: int | None,
     vel: tuple[float, float, float] | None,
     attitude: tuple[float, float, float],
     sent: tuple[float, float, float] | None,
     dt: float,
-) -> tuple[EstimatorState, SwingEstimate | None, Choice]:
+) -> tuple[EstimatorState, ModelSwing | None, Choice]:
     """One step (module docstring). ``vision``: the vision filter's estimate (None without
-    one); ``sent``: the (roll, pitch, throttle) µs sent on the previous step."""
+    one); ``sent``: the (roll, pitch, throttle) µs sent on the previous step. Returns the
+    new state, the camera-free estimate when the choice is ``model`` (else None: vision's
+    own estimate stands, or there is none) and the choice."""
     fs, u = ft.step(
         st.features,
         pose_t_ns,
@@ -231,7 +259,7 @@ def select(
                     st = replace(st, readout=refined)
         return (
             replace(st, pend=pend),
-            vision,
+            None,
             Choice("vision", esn=_logged(_esn_output(st), esn_sigma)),
         )
 
@@ -263,7 +291,7 @@ def select(
                 esn=logged_esn,
             ),
         )
-    est = SwingEstimate(an, ae, rn, re, math.inf if since is None else since, True)
+    est = ModelSwing(an, ae, rn, re, math.inf if since is None else since)
     return (
         st,
         est,

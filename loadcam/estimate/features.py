@@ -8,7 +8,8 @@ stamp), the FC's attitude (loadcam convention) and the RC frame sent on the prev
   of consecutive pose velocities over their stamps (held until a new pose arrives),
   optionally low-passed (``accel_filter_s``);
 * ``tilt_n, tilt_e``: the acceleration the measured thrust tilt gives at 1 g, in g
-  (:func:`loadcam.control.laws.accel_from_tilt`);
+  (the thrust axis' horizontal over its vertical part: what
+  ``loadcam.control.laws.accel_from_tilt`` computes, here without importing the controller);
 * ``cmd_n, cmd_e``: the same for the tilt commanded by the sticks sent, in g;
 * ``throttle``: the throttle sent, ``(us - hover) / 500``;
 * ``vel_n, vel_e``: the velocity, m/s;
@@ -31,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from loadcam.control.laws import G, accel_from_tilt
+G = 9.80665  # standard gravity, m/s^2 (the controller's laws.G)
 
 FEATURES: tuple[str, ...] = (
     "acc_n",
@@ -95,10 +96,10 @@ def step(
                 )
         fs = FeatureState(pose_t_ns, vel, acc)
     roll, pitch, yaw = attitude
-    tn, te = accel_from_tilt(roll, pitch, yaw)
+    tn, te = tilt_accel(roll, pitch, yaw)
     if sent is not None:
         c_roll, c_pitch = sticks_tilt(sent[0], sent[1], max_angle_rad)
-        cn, ce = accel_from_tilt(c_roll, c_pitch, yaw)
+        cn, ce = tilt_accel(c_roll, c_pitch, yaw)
         thr = (sent[2] - hover_us) / 500.0
     else:
         cn = ce = thr = 0.0
@@ -125,6 +126,20 @@ def step(
     return fs, u
 
 
+def thrust_axis(roll: float, pitch: float, yaw: float) -> tuple[float, float, float]:
+    """The thrust direction ``-z_b`` in NED for ``ned_from_body = Rz(yaw) Ry(pitch) Rx(roll)``."""
+    cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    return (-(cy * sp * cr + sy * sr), -(sy * sp * cr - cy * sr), -(cp * cr))
+
+
+def tilt_accel(roll: float, pitch: float, yaw: float) -> tuple[float, float]:
+    """The horizontal NED acceleration (m/s^2) the thrust tilt gives at 1 g vertical."""
+    un, ue, ud = thrust_axis(roll, pitch, yaw)
+    up = max(-ud, 1e-3)
+    return G * un / up, G * ue / up
+
+
 def cable_pull(
     acc: tuple[float, float, float],
     roll: float,
@@ -134,12 +149,8 @@ def cable_pull(
 ) -> tuple[float, float]:
     """(north, east) tilt of the cable's pull on the vehicle, rad (module docstring)."""
     m_v, m_l = masses_kg
-    cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
-    cy, sy = math.cos(yaw), math.sin(yaw)
-    # -z_b in NED (thrust direction) for ned_from_body = Rz(yaw) Ry(pitch) Rx(roll)
-    un = -(cy * sp * cr + sy * sr)
-    ue = -(sy * sp * cr - cy * sr)
-    thrust = (m_v * (G - acc[2]) + m_l * G) / max(cr * cp, 0.2)
+    un, ue, ud = thrust_axis(roll, pitch, yaw)
+    thrust = (m_v * (G - acc[2]) + m_l * G) / max(-ud, 0.2)
     weight = m_l * G
     return (
         math.atan2(m_v * acc[0] - thrust * un, weight),

@@ -24,8 +24,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from loadcam.control.laws import G
-from loadcam.estimate.features import angles_rates_from_vector
+from loadcam.estimate.features import G, angles_rates_from_vector
 
 MAX_SUBSTEP_S = 0.005
 Vec3 = tuple[float, float, float]

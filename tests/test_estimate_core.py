@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from loadcam.control.laws import G
+from loadcam.control.laws import G, accel_from_tilt
 from loadcam.estimate import esn, pendulum
 from loadcam.estimate import features as ft
 from loadcam.sim import physics as ph
@@ -194,3 +194,12 @@ def test_features_difference_the_pose_velocity_on_new_stamps_only():
     assert names["cmd_e"] == pytest.approx(t15 / math.cos(math.radians(15)))
     assert names["cmd_n"] == pytest.approx(-t15)
     assert names["throttle"] == 0.0
+
+
+@given(st.floats(-0.7, 0.7), st.floats(-0.7, 0.7), st.floats(-3.2, 3.2))
+def test_the_tilt_feature_is_the_controllers_accel_from_tilt(roll, pitch, yaw):
+    """estimate computes it from its own thrust axis (it does not import the controller)."""
+    assert ft.tilt_accel(roll, pitch, yaw) == pytest.approx(
+        accel_from_tilt(roll, pitch, yaw), abs=1e-9
+    )
+    assert ft.G == G

@@ -6,15 +6,18 @@ none (the swing term off, as without this package).
 Every step it
 
 * builds the on-board inputs (:mod:`loadcam.estimate.features`) and steps the echo state
-  network's reservoir, so the network is warmed up whenever vision goes;
+  network's reservoir, so the network is warmed up whenever vision goes (it is not used
+  before ``WARMUP_STEPS``), and its angles through a pendulum Kalman filter that gives
+  their rates (:func:`loadcam.estimate.pendulum.kf_step`);
 * while vision is valid (the filter's estimate from a fresh measurement, not its bridge):
   anchors the physics predictor at the vision state and refines the network's readout by
   recursive least squares towards it (``estimate.online``), keeping a running RMS of the
   network's error *before* each update (its on-line predicted error);
 * without vision: carries the physics predictor on with the measured acceleration and
   takes whichever of the two has the smaller predicted error, if that is under the bound.
-  The network's predicted error is the larger of its validation RMS and its on-line RMS,
-  and infinite while its inputs lie outside the training range (it would extrapolate);
+  The network's predicted error is its validation RMS, or after ``ONLINE_MIN_S`` of
+  vision the larger of that and its on-line RMS, and infinite while its inputs lie outside
+  the training range (it would extrapolate);
   the predictor's grows with the time since its anchor (:mod:`loadcam.estimate.pendulum`).
 """
 

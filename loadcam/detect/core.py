@@ -310,18 +310,26 @@ def _ellipse_residuals(q: np.ndarray, fit: Any) -> np.ndarray:
 
 
 def _circle_fit(q: np.ndarray) -> tuple[float, float, float] | None:
-    """Algebraic least-squares circle (Kasa) through points (N, 2): (cx, cy, radius)."""
+    """Algebraic least-squares circle (Kasa) through points (N, 2): (cx, cy, radius),
+    solved in closed form on centred coordinates (a 2x2 system, no lstsq)."""
     q = np.asarray(q, np.float64)
-    if len(q) < 3:
+    n = len(q)
+    if n < 3:
         return None
-    a = np.column_stack([q[:, 0], q[:, 1], np.ones(len(q))])
-    b = -(q[:, 0] ** 2 + q[:, 1] ** 2)
-    sol, *_ = np.linalg.lstsq(a, b, rcond=None)
-    cx, cy = -0.5 * sol[0], -0.5 * sol[1]
-    r2 = cx * cx + cy * cy - sol[2]
-    if not (r2 > 1.0 and math.isfinite(r2)):
+    mx, my = float(q[:, 0].sum()) / n, float(q[:, 1].sum()) / n
+    u, v = q[:, 0] - mx, q[:, 1] - my
+    uu, vv, uv = float(u @ u), float(v @ v), float(u @ v)
+    r2 = u * u + v * v
+    bu, bv = 0.5 * float(u @ r2), 0.5 * float(v @ r2)
+    det = uu * vv - uv * uv
+    if abs(det) < 1e-9:
         return None
-    return float(cx), float(cy), math.sqrt(r2)
+    uc = (bu * vv - bv * uv) / det
+    vc = (bv * uu - bu * uv) / det
+    rad2 = uc * uc + vc * vc + (uu + vv) / n
+    if not (rad2 > 1.0 and math.isfinite(rad2)):
+        return None
+    return mx + uc, my + vc, math.sqrt(rad2)
 
 
 def _circle_support(q: np.ndarray, circle: tuple[float, float, float]) -> float:
@@ -370,6 +378,22 @@ def _robust_ellipse(
     # A circle first (three parameters cannot bend round a chord or a slit the way an
     # ellipse's five can): from the hull's vertices, then the outline's points near it.
     circle = _circle_fit(seed if len(seed) >= 6 else q)
+    if circle is not None and not cut:
+        # A clean view (the textbook case, and most frames): nearly every outline point is
+        # on the hull's circle; one ellipse fit through them is the answer.
+        cx, cy, rad = circle
+        d = np.abs(np.hypot(q[:, 0] - cx, q[:, 1] - cy) - rad)
+        near = d < max(1.0, 0.08 * rad)
+        if np.count_nonzero(near) >= 0.97 * len(near):
+            e = cv2.fitEllipseDirect(q[near].astype(np.float32))
+            (ex, ey), (da, db), angle = e
+            if da > 1.0 and db > 1.0 and math.isfinite(ex) and math.isfinite(ey):
+                res = _ellipse_residuals(q, e)
+                keep = np.abs(res) < max(1.0, 0.06 * 0.25 * (da + db))
+                if np.count_nonzero(keep) >= 0.95 * len(keep):
+                    r = res[keep]
+                    rms = math.sqrt(float(r @ r) / len(r))
+                    return (float(ex), float(ey)), (float(da), float(db)), float(angle), rms, keep
     fit = None if circle is None else _refine(q, circle, cut)
     if fit is None or fit[4].mean() < 0.8:
         # Something joined the load (a patch, a leg) and moved the hull: start again from
@@ -399,7 +423,7 @@ def _refine(
     if circle is None:
         return None
     fit = cv2.fitEllipseDirect(q[keep].astype(np.float32))
-    for _ in range(2):
+    for _ in range(1):
         (cx, cy), (da, db), _a = fit
         if not (da > 1.0 and db > 1.0 and math.isfinite(cx) and math.isfinite(cy)):
             return None
@@ -469,9 +493,10 @@ def _score_blob(
         factors["shape"] = 0.0
         return None, factors
     (cx, cy), (da, db), angle, residual, keep = fit
-    inliers = float(keep.mean())
+    inliers = np.count_nonzero(keep) / len(keep)
     ang = np.arctan2(pts[keep, 1] - cy, pts[keep, 0] - cx)
-    arc = len(np.unique(((ang + math.pi) * (32 / (2 * math.pi))).astype(int) % 32)) / 32.0
+    sectors = ((ang + math.pi) * (32 / (2 * math.pi))).astype(np.intp) % 32
+    arc = np.count_nonzero(np.bincount(sectors, minlength=32)) / 32.0
     axis = min(da, db) / max(da, db)
     ell_area = 0.25 * math.pi * da * db
     # Fill: the share of the fitted ellipse (inside the window) that the blob covers.

@@ -406,7 +406,7 @@ def _shade_solid(
         # ray); the highlight's colour is the light's (white), added on top.
         half = sun_cam[None, None, :] - rays
         half /= np.maximum(np.linalg.norm(half, axis=-1, keepdims=True), 1e-9)
-        ndh = np.maximum((normal * half).sum(axis=-1), 0.0)
+        ndh = np.clip((normal * half).sum(axis=-1), 0.0, 1.0)  # off the sphere: not unit
         spec = s.gloss * 255.0 * ndh**s.shininess * (lam > 0)
     return cov.astype(np.float32), shade.astype(np.float32), spec.astype(np.float32)
 

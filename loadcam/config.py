@@ -470,7 +470,8 @@ class AirframeConfig:
     pid_profile: str = key(
         "quad450",
         choices=("default", "quad450"),
-        doc="PID profile in the generated config: Betaflight's defaults, or quad450 (yaw P 135)",
+        doc="PID profile in the generated config: Betaflight's defaults, or quad450 "
+        "(yaw P 135, angle_p_gain 150: see loadcam/sim/sitl.py)",
     )
 
 

@@ -71,7 +71,7 @@ def flying(firmware: sitl.BetaflightSitl) -> Iterator[sitl.PhysicsThread]:
         yield phys
 
 
-def _ready(c: MspClient, timeout_s: float = 15.0) -> list[str]:
+def _ready(c: MspClient, timeout_s: float = 30.0) -> list[str]:
     """Stream disarmed RC until nothing blocks arming; the flags seen on the way."""
     seen: set[str] = set()
     deadline = time.monotonic() + timeout_s

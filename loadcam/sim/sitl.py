@@ -51,6 +51,7 @@ import numpy as np
 
 from loadcam.msp.client import MspClient
 from loadcam.msp.errors import MspError
+from loadcam.msp.messages import RcCommand
 from loadcam.sim import physics as ph
 from loadcam.sim.quadx import QuadParams, QuadX
 
@@ -133,15 +134,19 @@ def generated_cli(cfg: Any) -> list[str]:
 
 
 # PID profiles for the generated configuration. ``default`` keeps Betaflight's own (tuned
-# for a 5-inch racer: roll 45/80/30, yaw 45/80/0 P/I/D). On the default airframe (0.84 kg,
-# Izz 0.011 kg m², rotor torque 0.016 m per N) the roll and pitch loops are well damped
-# with them (rate-loop gain ~57 /s), but yaw authority is ~20x a racer's lower and the
-# yaw rate loop is I-dominated: a ~1 Hz limit cycle of ±5° with ±0.15 motor swings,
-# measured. ``quad450`` raises yaw P to 135 (damping ~0.7 by the same estimate; measured:
-# a 36 deg/s yaw step tracked and settled without oscillation); all else Betaflight's.
+# for a 5-inch racer: roll 45/80/30, yaw 45/80/0 P/I/D, angle_p_gain 50). On the default
+# airframe (0.84 kg, Izz 0.011 kg m², rotor torque 0.016 m per N), measured here:
+# * roll and pitch rate loops are well damped with them (loop gain ~57 /s by estimate);
+# * yaw is I-dominated (authority ~20x below a racer's): a ~1 Hz limit cycle of ±5° with
+#   ±0.15 motor swings. Yaw P 135 tracks a 36 deg/s step and settles without oscillation;
+# * angle_p_gain 50 (5 deg/s per degree of angle error) is 3x slower than the attitude
+#   response loadcam's position and swing-free loops are tuned on (the angle-mode model's
+#   15 rad/s): the 1 m step grew a 0.6 s pitch oscillation and diverged. angle_p_gain 150
+#   flew it (peak swing 8.2°, residual 0.8°, settling 2.45 s).
+# ``quad450`` = both changes; everything else Betaflight's.
 PID_PROFILES: dict[str, dict[str, int]] = {
     "default": {},
-    "quad450": {"p_yaw": 135},
+    "quad450": {"p_yaw": 135, "angle_p_gain": 150},
 }
 
 
@@ -280,9 +285,23 @@ class BetaflightSitl:
             if self.proc.poll() is not None:
                 raise SitlError(f"the SITL exited {self.proc.returncode} (see {self.log_path})")
             if "bind port 5761" in self.log_path.read_text(errors="replace"):
+                break
+            time.sleep(0.05)
+        # The port listens before the firmware's TCP thread accepts (seconds on a loaded
+        # host): wait until MSP answers, then hand the one client slot back.
+        while time.monotonic() < deadline:
+            if self.proc.poll() is not None:
+                raise SitlError(f"the SITL exited {self.proc.returncode} (see {self.log_path})")
+            with (
+                contextlib.suppress(MspError),
+                MspClient(
+                    f"tcp://127.0.0.1:{MSP_PORT}", timeout_s=0.25, retries=1, down_after=0
+                ) as c,
+            ):
+                c.api_version()
                 self.counters.boot_s = time.monotonic() - t0
                 return
-            time.sleep(0.05)
+            time.sleep(0.2)
         raise SitlError(f"the SITL did not open TCP {MSP_PORT} in {BOOT_TIMEOUT_S:.0f} s")
 
     def close(self) -> None:
@@ -311,7 +330,7 @@ class BetaflightSitl:
         *,
         should_stop: Any = None,
         tick: Any = None,
-        timeout_s: float = 20.0,
+        timeout_s: float = 30.0,
     ) -> dict[str, Any]:
         """Before ``loadcam control`` takes the one MSP port: who the firmware is, and wait
         until nothing but RXLOSS (no RC yet) blocks arming: the FDM stream has cleared
@@ -320,12 +339,26 @@ class BetaflightSitl:
         seen: list[str] = []
         try:
             with MspClient(f"tcp://127.0.0.1:{MSP_PORT}", timeout_s=0.3, retries=3) as c:
-                api, variant, version = c.api_version(), c.fc_variant(), c.fc_version()
+                # Right after boot (and on a loaded host for seconds) the firmware's TCP
+                # thread may not accept yet although the port listens: retry until it talks.
                 while True:
+                    try:
+                        api = c.api_version()
+                        break
+                    except MspError:
+                        if time.monotonic() - t0 > timeout_s:
+                            raise
+                        if tick is not None:
+                            tick("preflight")
+                        time.sleep(0.2)
+                variant, version = c.fc_variant(), c.fc_version()
+                disarmed = RcCommand(throttle=1000, aux=(round(cfg.control.disarm_us),))
+                while True:
+                    c.set_raw_rc(disarmed)  # a receiver that talks, switch low, as a radio would
                     names = c.status().arming_disable_names or []
                     seen = sorted(set(seen) | set(names))
                     if set(names) <= {"RXLOSS"}:
-                        break
+                        break  # RXLOSS comes back once it stops: loadcam control takes over
                     if time.monotonic() - t0 > timeout_s:
                         raise SitlError(
                             f"the firmware still refuses to arm {timeout_s:.0f} s after boot: "

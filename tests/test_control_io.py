@@ -5,15 +5,18 @@ what the loop publishes."""
 
 from __future__ import annotations
 
+import collections
 import math
 
 import pytest
 
 from loadcam import schema
+from loadcam.bus import topics
 from loadcam.config import Config, from_dict
 from loadcam.control.loop import ControlLoop, MemoryPorts
 from loadcam.gimbal import servo
 from loadcam.msp.client import MspClient
+from loadcam.msp.messages import Cmd, Rc
 from loadcam.msp.simfc import SimFlightController
 from loadcam.msp.transport import SimTransport
 from loadcam.types import Attitude
@@ -107,3 +110,76 @@ def test_commands_are_applied_in_arrival_order_and_bad_ones_counted():
     rig.run(0.05)
     assert rig.loop.state.mode == "position_hold"
     assert rig.loop.counters.values.get("unknown_mode") == 1  # failsafe is not selectable
+
+
+class LaggingFC(SimFlightController):
+    """The simulated FC with Betaflight's read-back lag: MSP_RC reports ``rcData``, which the
+    FC's RX task refreshes from the SET_RAW_RC frames at its own pace (33 Hz at least), so
+    it can return what loadcam sent ``lag`` frames ago. ``pilot`` (internal order, µs) is
+    the pilot's radio: set, it is what MSP_RC reads (the pilot turned the MSP override off)."""
+
+    def __init__(self, lag: int, clock) -> None:
+        super().__init__(rx_loss_s=0.5, clock=clock)
+        self._echo: collections.deque[tuple[int, ...]] = collections.deque(maxlen=lag + 1)
+        self.pilot: tuple[int, ...] | None = None
+
+    def _answer(self, command: int, payload: bytes) -> bytes | None:
+        if command == Cmd.RC and self.pilot is not None:
+            return Rc(self.pilot).encode()
+        if command == Cmd.RC and self._echo:
+            return Rc(self._echo[0]).encode()
+        reply = super()._answer(command, payload)
+        if command == Cmd.SET_RAW_RC:
+            self._echo.append(self.state().rc_us)
+        return reply
+
+
+@pytest.mark.parametrize("lag", [1, 4])
+def test_rc_readback_of_our_own_late_frames_is_no_stick_override(lag):
+    """``manual_source: rc``: MSP_RC echoes loadcam's own frames ``lag`` loops late;
+    setpoint steps in swing_free_loiter (a 2 m step moves the tilt stick by ~30 µs a loop,
+    a yaw step the yaw stick by ~160 µs at once) must not read as the pilot. The pilot's
+    own sticks beyond the deadband still hand over to manual."""
+    cfg = from_dict(Config, {"control": {"manual_source": "rc"}})
+    now = [T0]
+    fc = LaggingFC(lag, clock=lambda: now[0] / 1e9)
+    ports = MemoryPorts()
+    loop = ControlLoop(cfg, ports, ports, MspClient(SimTransport(fc)), lambda: now[0])
+
+    def run(seconds: float) -> None:
+        for _ in range(round(seconds * 1e9 / PERIOD)):
+            pose = schema.VehiclePose(t_ns=now[0], pos_ned_m=(0.0, 0.0, -1.5), yaw_rad=0.0)
+            ports.deliver("vehicle/pose", now[0], pose)
+            loop.tick(now[0])
+            now[0] += PERIOD
+
+    def put(topic: str, fields: dict) -> None:
+        ports.command(topic, now[0], topics.message(topic, {**fields, "t_ns": now[0]}))
+
+    run(0.5)
+    put("control/mode", {"mode": "position_hold"})
+    put("control/arm", {"arm": True})
+    run(3.0)
+    assert fc.armed, fc.state()
+    put("control/mode", {"mode": "swing_free_loiter"})
+    run(0.1)
+    assert loop.state.mode == "swing_free_loiter"
+    steps = [
+        {"pos_ned_m": [2.0, 0.0, -1.5]},
+        {"pos_ned_m": [0.0, 0.0, -1.5]},
+        {"pos_ned_m": [0.0, -2.0, -2.5]},
+        {"pos_ned_m": [0.0, 0.0, -1.5], "yaw_rad": 1.0},
+        {"pos_ned_m": [0.0, 0.0, -1.5], "yaw_rad": -1.0},
+    ]
+    for sp in steps:
+        put("control/setpoint", sp)
+        run(0.6)
+        assert loop.state.mode == "swing_free_loiter", (sp, loop.last_event)
+    rc = fc.last_rc()
+    assert rc is not None and rc.yaw < 1400  # the last step (yaw -1 rad) moved the yaw stick
+    # the pilot turns the override off, sticks 150 µs off what loadcam sends: manual
+    fc.pilot = (rc.roll + 150, rc.pitch, 1500, rc.throttle, *rc.aux)
+    run(0.2)
+    assert loop.state.mode == "manual" and loop.last_event.endswith("(stick_override)")
+    run(0.2)
+    assert fc.last_rc().roll == rc.roll + 150  # the pilot's roll sent back

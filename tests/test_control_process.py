@@ -6,7 +6,6 @@ follows the FC's own failsafe disarm)."""
 
 from __future__ import annotations
 
-import collections
 import json
 import os
 import signal
@@ -23,7 +22,6 @@ from conftest import free_port
 from loadcam.bus.session import Bus, open_session
 from loadcam.config import BusConfig
 from loadcam.control.blackbox import read_log
-from loadcam.msp.messages import Cmd, Rc
 from loadcam.msp.simfc import SimFlightController
 from loadcam.types import Attitude
 
@@ -326,86 +324,6 @@ def test_lost_fc_link_is_retried_and_resumes_in_position_hold(tmp_path):
         fc.close()
     assert proc.returncode == 0, out
     assert "FC link lost" in out
-
-
-class LaggingFC(SimFlightController):
-    """The simulated FC with Betaflight's read-back lag: MSP_RC reports ``rcData``, which the
-    FC's RX task refreshes from the SET_RAW_RC frames at its own pace (33 Hz at least), so
-    it can return what loadcam sent ``lag`` frames ago. ``pilot`` (internal order, µs) is
-    the pilot's radio: set, it is what MSP_RC reads (the pilot turned the MSP override off)."""
-
-    def __init__(self, lag: int) -> None:
-        super().__init__(rx_loss_s=RX_LOSS_S)
-        self._echo: collections.deque[tuple[int, ...]] = collections.deque(maxlen=lag + 1)
-        self.pilot: tuple[int, ...] | None = None
-
-    def _answer(self, command: int, payload: bytes) -> bytes | None:
-        if command == Cmd.RC and self.pilot is not None:
-            return Rc(self.pilot).encode()
-        if command == Cmd.RC and self._echo:
-            return Rc(self._echo[0]).encode()
-        reply = super()._answer(command, payload)
-        if command == Cmd.SET_RAW_RC:
-            self._echo.append(self.state().rc_us)
-        return reply
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("lag", [1, 4])
-def test_rc_readback_of_our_own_late_frames_is_no_stick_override(tmp_path, lag):
-    """``manual_source: rc`` over a real pty: MSP_RC echoes loadcam's own frames ``lag``
-    loops late; setpoint steps in swing_free_loiter (a 2 m step moves the tilt stick by
-    ~30 µs a loop, a yaw step the yaw stick by ~160 µs at once) must not read as the pilot.
-    The pilot's own sticks beyond the deadband still hand over to manual."""
-    fc = LaggingFC(lag)
-    pty = fc.serve_pty()
-    port = free_port()
-    proc = start(write_config(tmp_path, port, manual_source="rc"), f"serial://{pty}")
-    ground = Ground(port)
-    try:
-        ground.wait(lambda: (s := ground.state.get()) and fresh_pose(s), 20, "a pose")
-        ground.put("control/mode", {"mode": "position_hold"})
-        ground.put("control/arm", {"arm": True})
-        ground.wait(lambda: fc.armed, 15, lambda: f"the simulated FC to arm ({fc.state()})")
-        ground.put("control/mode", {"mode": "swing_free_loiter"})
-        ground.wait(lambda: ground.state.get().mode == "swing_free_loiter", 5, "loiter")
-        steps = [
-            {"pos_ned_m": [2.0, 0.0, -1.5]},
-            {"pos_ned_m": [0.0, 0.0, -1.5]},
-            {"pos_ned_m": [0.0, -2.0, -2.5]},
-            {"pos_ned_m": [0.0, 0.0, -1.5], "yaw_rad": 1.0},
-            {"pos_ned_m": [0.0, 0.0, -1.5], "yaw_rad": -1.0},
-        ]
-
-        def loops() -> int:
-            s = ground.status.get()
-            return int(s.counters.get("loops", 0)) if s is not None else 0
-
-        for sp in steps:
-            loops0 = loops()  # before the step
-            ground.put("control/setpoint", sp)
-            time.sleep(0.6)
-            # at least 0.6 s of loops at 100 Hz, however slowly the loop runs on this host
-            ground.wait(lambda n=loops0 + 60: loops() >= n, 30, "60 control loops")
-            st = ground.state.get()
-            assert st.mode == "swing_free_loiter", (sp, st.last_event)
-        # the steps did move the sticks (the last one, yaw -1 rad: yaw stick left)
-        rc = ground.wait(
-            lambda: (r := fc.last_rc()) is not None and r.yaw < 1400 and r,
-            10,
-            lambda: f"the yaw step on the yaw stick ({fc.last_rc()})",
-        )
-        # the pilot turns the override off, sticks 150 µs off what loadcam sends: manual
-        fc.pilot = (rc.roll + 150, rc.pitch, 1500, rc.throttle, *rc.aux)
-        ground.wait(lambda: ground.state.get().mode == "manual", 5, "manual")
-        assert ground.state.get().last_event.endswith("(stick_override)")
-        ground.wait(lambda: fc.last_rc().roll == rc.roll + 150, 5, "the pilot's roll sent back")
-    finally:
-        out = stop(proc, signal.SIGTERM)
-        ground.close()
-        fc.close()
-    assert proc.returncode == 0, out
-    assert out.count("(stick_override)") == 1, out
 
 
 @pytest.mark.slow

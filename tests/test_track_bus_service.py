@@ -18,6 +18,7 @@ from hypothesis import strategies as st
 
 from loadcam.bus.session import Bus, open_session
 from loadcam.capture import SourceError, open_source
+from loadcam.capture.files import FolderSource
 from loadcam.capture.zenoh_source import (
     MAX_PAYLOAD_BYTES,
     frame_from_sample,
@@ -25,6 +26,7 @@ from loadcam.capture.zenoh_source import (
     parse_attachment,
 )
 from loadcam.config import BusConfig, CameraConfig, load_config
+from loadcam.schema import Load
 from loadcam.track.pipeline import Tracker
 from loadcam.track.service import (
     AttitudeHistory,
@@ -307,7 +309,7 @@ def test_preview_only_while_subscribed_and_status(service_pair):
         svc.handle(f)
     assert svc.counters.get("previews", 0) == 0  # nobody watches
     previews = ground.queue("preview", maxsize=50)
-    assert svc._preview_wanted is not None and svc._preview_wanted.wait(5.0)
+    assert svc.preview_flag is not None and svc.preview_flag.wait(5.0)
     for f in frames[10:40]:
         svc.handle(f)
         time.sleep(0.025)
@@ -331,3 +333,27 @@ def test_status_keeps_coming_without_frames(service_pair):
     got = [status.get(3.0) for _ in range(2)]
     assert all(g is not None for g in got)
     assert got[-1].msg.state == "starting"
+
+
+def test_track_loop_on_a_fake_clock():
+    """The tracker's loop body without a bus: loads and status out through in-memory ports,
+    the status states follow the injected clock (no frames for 1 s: no_frames)."""
+    from loadcam.control.loop import MemoryPorts
+    from loadcam.track.service import TrackLoop
+
+    cfg = load_config(SWING / "config.yaml")
+    now = [10**12]
+    ports = MemoryPorts()
+    loop = TrackLoop(cfg, Tracker(cfg), ports, clock=lambda: now[0], preview_hz=0.0)
+    assert loop.status_fields().state == "starting"
+    with FolderSource(SWING) as src:
+        for frame, _ in zip(src, range(10), strict=False):
+            msg = loop.handle(frame)
+            now[0] += 33_000_000
+    assert isinstance(ports.sent["load"], Load) and ports.sent["load"].seq == msg.seq
+    loop.publish_status()
+    status = ports.sent["status"]
+    assert status.process == "track" and status.state == "running"
+    assert status.counters["frames"] == 10 and status.fps == pytest.approx(1e9 / 33e6, rel=1e-6)
+    now[0] += 1_100_000_000
+    assert loop.status_fields().state == "no_frames"

@@ -1,10 +1,10 @@
 """The tracker on the bus: ``load`` per frame, ``status``, ``preview``, attitude in, live
 ``detect`` settings (docs/design.md §3).
 
-:class:`TrackService` wraps a :class:`loadcam.track.pipeline.Tracker` and a
-:class:`loadcam.bus.session.Bus`:
+:class:`TrackLoop` is the loop body (outputs and clock handed in; tests run it alone);
+:class:`TrackService` wires it to a :class:`loadcam.bus.session.Bus`:
 
-* every frame's ``load`` message is published (the exact dict the pipeline returns);
+* every frame's ``load`` message is published (the message the pipeline returns);
 * ``vehicle/attitude`` is kept as a short history (the Zenoh callback only appends) and
   interpolated to each frame's capture time (:func:`interpolate_attitude`: per angle, yaw
   and the others wrapped to the shorter way round). A frame that carries its own attitude
@@ -39,7 +39,7 @@ import collections
 import math
 import threading
 from collections.abc import Callable, Iterable, Sequence
-from typing import Any
+from typing import Any, Protocol
 
 import cv2
 import numpy as np
@@ -239,23 +239,37 @@ class FrameStats:
 # --------------------------------------------------------------------------- the service
 
 
-class TrackService:
-    """Bus glue around a Tracker; see the module docstring."""
+class TrackOutputs(Protocol):
+    def publish(self, topic: str, msg: Any, t_ns: int | None = None) -> str:
+        """Send one message; "" or why it was not sent."""
+        ...
+
+    def put_raw(self, topic: str, payload: bytes) -> None: ...
+
+
+class TrackLoop:
+    """The tracker's loop body with its outputs and clock handed in: each frame through the
+    :class:`Tracker` and out as ``load`` (and a preview when due), the status, live
+    ``detect`` settings. :class:`TrackService` wires it to the bus; tests run it alone."""
 
     def __init__(
         self,
         cfg: Config,
-        bus: Bus,
         tracker: Tracker,
+        outputs: TrackOutputs,
         source: Any = None,
         *,
+        clock: Callable[[], int] = now_ns,
         status_hz: float | None = None,
         preview_hz: float | None = None,
+        preview_wanted: Callable[[], bool] = lambda: False,
+        bus_counters: Callable[[], dict[str, Any]] = lambda: {"dropped": {}},
     ) -> None:
         self.cfg = cfg
-        self.bus = bus
         self.tracker = tracker
+        self.outputs = outputs
         self.source = source
+        self.clock = clock
         self.status_period_ns = int(1e9 / (status_hz or cfg.bus.status_hz))
         rate = cfg.bus.preview_hz if preview_hz is None else preview_hz
         self.preview_period_ns = int(1e9 / rate) if rate > 0 else 0
@@ -265,15 +279,11 @@ class TrackService:
         self.last_error = ""
         self.state = "starting"
         self._lock = threading.Lock()  # the tracker and self.cfg
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
         self._last_preview_ns = 0
         self._peers = 0
         self._handling_since_ns = 0
-        bus.on("vehicle/attitude", self.attitude.add_received)
-        self._config_puts = bus.queue("config/detect", maxsize=32)
-        self._config_queries = bus.queryable("config/detect")
-        self._preview_wanted = bus.matching("preview") if self.preview_period_ns else None
+        self._preview_wanted = preview_wanted
+        self._bus_counters = bus_counters
 
     # ---- frames (the caller's thread)
 
@@ -289,7 +299,7 @@ class TrackService:
 
     def handle(self, frame: Frame) -> Load:
         """Process one frame and publish its ``load`` message (and a preview when due)."""
-        self._handling_since_ns = now_ns()
+        self._handling_since_ns = self.clock()
         try:
             return self._handle(frame)
         finally:
@@ -297,25 +307,170 @@ class TrackService:
 
     def _handle(self, frame: Frame) -> Load:
         att, stale = self.attitude_for(frame)
-        t0 = now_ns()
+        t0 = self.clock()
         with self._lock:
             msg = self.tracker.process(frame, att, attitude_stale=stale)
             params = self.tracker.detect_cfg
-        t1 = now_ns()
-        try:
-            self.bus.publish("load", msg)
-        except topics.MessageError as exc:
-            self._error("load_not_sent", f"load #{frame.seq}: {exc}")
+        t1 = self.clock()
+        why = self.outputs.publish("load", msg, t1)
+        if why:
+            self._error("load_not_sent", f"load #{frame.seq}: {why}")
         self.stats.add(t1, msg.valid, float(msg.latency_ms), (t1 - t0) / 1e6)
-        wanted = self._preview_wanted is not None and bool(self._preview_wanted)
+        wanted = self.preview_period_ns > 0 and self._preview_wanted()
         if wanted and t1 - self._last_preview_ns >= self.preview_period_ns:
             self._last_preview_ns = t1
             try:
-                self.bus.put_raw("preview", render_preview(frame.image, params, msg))
+                self.outputs.put_raw("preview", render_preview(frame.image, params, msg))
                 self.counters["previews"] += 1
             except (ValueError, cv2.error) as exc:
                 self._error("preview_failed", str(exc))
         return msg
+
+    def detect_reply(self) -> bytes:
+        """The ``detect`` section in force, as a ``config/detect`` message."""
+        with self._lock:
+            section = to_dict(self.cfg.detect)
+        return topics.encode("config/detect", section)
+
+    def apply_detect(self, msg: dict[str, Any]) -> str:
+        """Apply a ``config/detect`` message; returns "" or the reason it was rejected."""
+        fields = {k: v for k, v in msg.items() if k not in ("schema", "t_ns")}
+        with self._lock:
+            try:
+                new = replace_section(self.cfg, "detect", fields)
+            except (ConfigError, TypeError, ValueError) as exc:
+                reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+                self.counters["config_rejected"] += 1
+                self.last_error = f"config/detect rejected: {reason}"
+                return reason
+            self.cfg = new
+            self.tracker.update_detect(new.detect)
+            self.counters["config_applied"] += 1
+        return ""
+
+    def _error(self, reason: str, detail: str) -> None:
+        self.counters[reason] += 1
+        self.last_error = f"{reason}: {detail}"
+
+    def current_state(self, now: int) -> str:
+        if self.state in ("ended", "stopped"):
+            return self.state
+        src_state = getattr(self.source, "state", "")
+        if src_state == "reconnecting":
+            return "reconnecting"
+        last = self.stats.last_frame_ns
+        if last is None:
+            return "starting" if src_state in ("", "starting") else "no_frames"
+        if now - last > NO_FRAMES_AFTER_S * 1e9:
+            return "no_frames"
+        return "running"
+
+    def status_fields(self, now: int | None = None) -> Status:
+        now = self.clock() if now is None else now
+        summary = self.stats.summary(now)
+        with self._lock:
+            tracker_counters = self.tracker.counters
+        source = self.source
+        src_counters = dict(getattr(source, "counters", {}) or {})
+        src_errors = dict(src_counters.get("errors", {}) or {})
+        bus_counters = self._bus_counters()
+        drops: dict[str, int] = {}
+        for name, n in src_errors.items():
+            drops[f"source_{name}"] = int(n)
+        if src_counters.get("superseded"):
+            drops["source_superseded"] = int(src_counters["superseded"])
+        for name, n in bus_counters["dropped"].items():
+            drops[f"bus_{name}"] = int(n)
+        for name in ("config_rejected", "load_not_sent", "preview_failed"):
+            if self.counters.get(name):
+                drops[name] = self.counters[name]
+        newest = self.attitude.newest_ns()
+        last_error = self.last_error or getattr(source, "last_error", "") or ""
+        return Status(
+            process="track",
+            state=self.current_state(now),
+            fps=summary["fps"],
+            detection_rate=summary["detection_rate"],
+            latency_ms=summary["latency_ms"],
+            processing_ms=summary["processing_ms"],
+            drops=drops,
+            source={
+                "name": getattr(source, "name", ""),
+                "state": getattr(source, "state", ""),
+                "counters": src_counters,
+            },
+            peers=self._peers,
+            attitude={
+                "received": self.attitude.received,
+                "age_ms": None if newest is None else (now - newest) / 1e6,
+                "stale_frames": self.counters.get("attitude_stale", 0),
+            },
+            counters={
+                "frames": self.stats.frames,
+                **tracker_counters,
+                "config_applied": self.counters.get("config_applied", 0),
+                "config_rejected": self.counters.get("config_rejected", 0),
+                "previews": self.counters.get("previews", 0),
+                "bus": bus_counters,
+            },
+            last_error=last_error,
+        )
+
+    def publish_status(self, now: int | None = None) -> None:
+        now = self.clock() if now is None else now
+        why = self.outputs.publish("status", self.status_fields(now), now)
+        if why:
+            self._error("status_not_sent", why)
+
+
+class _BusOutputs:
+    def __init__(self, bus: Bus) -> None:
+        self.bus = bus
+
+    def publish(self, topic: str, msg: Any, t_ns: int | None = None) -> str:
+        try:
+            self.bus.publish(topic, msg, t_ns=t_ns)
+        except topics.MessageError as exc:
+            return str(exc)
+        return ""
+
+    def put_raw(self, topic: str, payload: bytes) -> None:
+        self.bus.put_raw(topic, payload)
+
+
+class TrackService(TrackLoop):
+    """The :class:`TrackLoop` on a real bus: attitude in, config puts and queries, the
+    service thread for status and the watchdog; see the module docstring."""
+
+    def __init__(
+        self,
+        cfg: Config,
+        bus: Bus,
+        tracker: Tracker,
+        source: Any = None,
+        *,
+        status_hz: float | None = None,
+        preview_hz: float | None = None,
+    ) -> None:
+        rate = cfg.bus.preview_hz if preview_hz is None else preview_hz
+        flag = bus.matching("preview") if rate > 0 else None
+        super().__init__(
+            cfg,
+            tracker,
+            _BusOutputs(bus),
+            source,
+            status_hz=status_hz,
+            preview_hz=preview_hz,
+            preview_wanted=(lambda: bool(flag)) if flag is not None else (lambda: False),
+            bus_counters=bus.counters.snapshot,
+        )
+        self.bus = bus
+        self.preview_flag = flag  # true while someone subscribes to the preview
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        bus.on("vehicle/attitude", self.attitude.add_received)
+        self._config_puts = bus.queue("config/detect", maxsize=32)
+        self._config_queries = bus.queryable("config/detect")
 
     def run(
         self,
@@ -436,102 +591,6 @@ class TrackService:
             if reason:
                 raise topics.MessageError("rejected", reason)
         return self.detect_reply()
-
-    def detect_reply(self) -> bytes:
-        """The ``detect`` section in force, as a ``config/detect`` message."""
-        with self._lock:
-            section = to_dict(self.cfg.detect)
-        return topics.encode("config/detect", section)
-
-    def apply_detect(self, msg: dict[str, Any]) -> str:
-        """Apply a ``config/detect`` message; returns "" or the reason it was rejected."""
-        fields = {k: v for k, v in msg.items() if k not in ("schema", "t_ns")}
-        with self._lock:
-            try:
-                new = replace_section(self.cfg, "detect", fields)
-            except (ConfigError, TypeError, ValueError) as exc:
-                reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-                self.counters["config_rejected"] += 1
-                self.last_error = f"config/detect rejected: {reason}"
-                return reason
-            self.cfg = new
-            self.tracker.update_detect(new.detect)
-            self.counters["config_applied"] += 1
-        return ""
-
-    def _error(self, reason: str, detail: str) -> None:
-        self.counters[reason] += 1
-        self.last_error = f"{reason}: {detail}"
-
-    def current_state(self, now: int) -> str:
-        if self.state in ("ended", "stopped"):
-            return self.state
-        src_state = getattr(self.source, "state", "")
-        if src_state == "reconnecting":
-            return "reconnecting"
-        last = self.stats.last_frame_ns
-        if last is None:
-            return "starting" if src_state in ("", "starting") else "no_frames"
-        if now - last > NO_FRAMES_AFTER_S * 1e9:
-            return "no_frames"
-        return "running"
-
-    def status_fields(self, now: int | None = None) -> Status:
-        now = now_ns() if now is None else now
-        summary = self.stats.summary(now)
-        with self._lock:
-            tracker_counters = self.tracker.counters
-        source = self.source
-        src_counters = dict(getattr(source, "counters", {}) or {})
-        src_errors = dict(src_counters.get("errors", {}) or {})
-        bus_counters = self.bus.counters.snapshot()
-        drops: dict[str, int] = {}
-        for name, n in src_errors.items():
-            drops[f"source_{name}"] = int(n)
-        if src_counters.get("superseded"):
-            drops["source_superseded"] = int(src_counters["superseded"])
-        for name, n in bus_counters["dropped"].items():
-            drops[f"bus_{name}"] = int(n)
-        for name in ("config_rejected", "load_not_sent", "preview_failed"):
-            if self.counters.get(name):
-                drops[name] = self.counters[name]
-        newest = self.attitude.newest_ns()
-        last_error = self.last_error or getattr(source, "last_error", "") or ""
-        return Status(
-            process="track",
-            state=self.current_state(now),
-            fps=summary["fps"],
-            detection_rate=summary["detection_rate"],
-            latency_ms=summary["latency_ms"],
-            processing_ms=summary["processing_ms"],
-            drops=drops,
-            source={
-                "name": getattr(source, "name", ""),
-                "state": getattr(source, "state", ""),
-                "counters": src_counters,
-            },
-            peers=self._peers,
-            attitude={
-                "received": self.attitude.received,
-                "age_ms": None if newest is None else (now - newest) / 1e6,
-                "stale_frames": self.counters.get("attitude_stale", 0),
-            },
-            counters={
-                "frames": self.stats.frames,
-                **tracker_counters,
-                "config_applied": self.counters.get("config_applied", 0),
-                "config_rejected": self.counters.get("config_rejected", 0),
-                "previews": self.counters.get("previews", 0),
-                "bus": bus_counters,
-            },
-            last_error=last_error,
-        )
-
-    def publish_status(self, now: int | None = None) -> None:
-        try:
-            self.bus.publish("status", self.status_fields(now))
-        except topics.MessageError as exc:
-            self._error("status_not_sent", str(exc))
 
 
 # --------------------------------------------------------------------------- the process

@@ -22,7 +22,7 @@ from loadcam.config import Config, load_config
 from loadcam.control.blackbox import BlackBox
 from loadcam.control.loop import COMMAND_TOPICS, ControlLoop
 from loadcam.errors import CliError
-from loadcam.msp.client import MspClient
+from loadcam.msp.client import client_from_config
 from loadcam.msp.errors import MspError, MspUrlError
 from loadcam.msp.pacing import LinkPacer
 from loadcam.msp.transport import parse_url
@@ -126,18 +126,7 @@ class ControlProcess:
         self._log = log or sys.stderr
         self.bus = open_bus(cfg)
         self.ports = BusPorts(self.bus)
-        f = cfg.fc
-        self.fc = MspClient(
-            fc_url,
-            timeout_s=f.timeout_s,
-            retries=f.retries,
-            rcmap=cfg.control.rcmap,
-            version=f.msp_version,
-            reconnect_min_s=f.reconnect_min_s,
-            reconnect_max_s=f.reconnect_max_s,
-            down_after=f.down_after,
-            max_payload=f.max_payload,
-        )
+        self.fc = client_from_config(cfg, fc_url)
         self.fc_url = fc_url
         box = cfg.blackbox
         blackbox = (

@@ -464,10 +464,11 @@ class MspClient:
         }
 
 
-def client_from_config(config: Any, url: str | None = None) -> MspClient:
+def client_from_config(config: Any, url: str | Transport | None = None) -> MspClient:
     """An :class:`MspClient` set up from a :class:`loadcam.config.Config`: the ``fc``
     section (url, timeout_s, retries, msp_version, reconnect backoff, down_after,
-    max_payload) and ``control.rcmap``; ``url`` overrides ``fc.url`` (e.g. ``--fc``)."""
+    max_payload) and ``control.rcmap``; ``url`` (or a transport) overrides ``fc.url``
+    (e.g. ``--fc``)."""
     fc = config.fc
     return MspClient(
         url or fc.url,

@@ -38,7 +38,7 @@ from loadcam.config import Config
 from loadcam.control.blackbox import BlackBox
 from loadcam.control.loop import ControlLoop, MemoryPorts
 from loadcam.control.recording import Recorder
-from loadcam.msp.client import MspClient
+from loadcam.msp.client import client_from_config
 from loadcam.msp.simfc import SimFlightController
 from loadcam.msp.transport import SimTransport
 from loadcam.schema import Load
@@ -89,11 +89,7 @@ def run_fast(
         render = make_renderer(cfg)
         tracker = Tracker(cfg, live=True)
 
-    f = cfg.fc
-    client = MspClient(
-        SimTransport(fc), timeout_s=f.timeout_s, retries=f.retries, rcmap=cfg.control.rcmap,
-        version=f.msp_version, down_after=f.down_after, max_payload=f.max_payload,
-    )  # fmt: skip
+    client = client_from_config(cfg, SimTransport(fc))
     # the controller's own black box, as the real-time runner's controller writes it
     blackbox = BlackBox(out_dir / "blackbox", flush_s=1.0) if cfg.blackbox.enabled else None
     rec = None if record is None else Recorder(bus, client, record)

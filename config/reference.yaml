@@ -113,6 +113,7 @@ control:
 capture:
   reconnect_min_s: 0.5  # [0.01..60.0] camera reconnect backoff start
   reconnect_max_s: 5.0  # [0.01..600.0] camera reconnect backoff cap
+  first_frame_timeout_s: 10.0  # [0.0..3600.0] a camera that gives no first frame within this stops the command (exit 1; systemd restarts it); after the first frame it reconnects for ever; 0 = never stop
 bus:
   mode: "peer"  # [peer | client] Zenoh session mode
   listen: ["tcp/127.0.0.1:7447"]  # endpoints the local processes listen on

@@ -376,6 +376,13 @@ class ControlConfig:
 class CaptureConfig:
     reconnect_min_s: float = key(0.5, lo=0.01, hi=60.0, doc="camera reconnect backoff start")
     reconnect_max_s: float = key(5.0, lo=0.01, hi=600.0, doc="camera reconnect backoff cap")
+    first_frame_timeout_s: float = key(
+        10.0,
+        lo=0.0,
+        hi=3600.0,
+        doc="a camera that gives no first frame within this stops the command (exit 1; "
+        "systemd restarts it); after the first frame it reconnects for ever; 0 = never stop",
+    )
 
 
 @dataclass(frozen=True)
@@ -677,19 +684,87 @@ def replace_section(config: Config, section: str, data: Mapping[str, Any]) -> Co
     return dataclasses.replace(config, **{section: new})
 
 
+# YAML 1.1 (PyYAML) reads ``2e-2`` and ``1e3`` as strings: its float pattern wants a dot.
+# A config is numbers written by people, so take YAML 1.2's float forms as well.
+_FLOAT_RE = re.compile(
+    r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+    |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+    |\.[0-9_]+(?:[eE][-+][0-9]+)?
+    |[-+]?\.(?:inf|Inf|INF)
+    |\.(?:nan|NaN|NAN))$""",
+    re.X,
+)
+
+
+class _ConfigLoader(yaml.SafeLoader):
+    """PyYAML's safe loader with YAML 1.2 floats and duplicated keys refused."""
+
+
+_ConfigLoader.yaml_implicit_resolvers = {
+    ch: [(tag, rx) for tag, rx in resolvers if tag != "tag:yaml.org,2002:float"]
+    for ch, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()
+}
+_ConfigLoader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_RE, list("-+0123456789."))
+
+
+def _mapping_no_duplicates(loader: yaml.SafeLoader, node: yaml.MappingNode) -> dict[Any, Any]:
+    seen: dict[Any, int] = {}
+    for key_node, _ in node.value:
+        k = loader.construct_object(key_node)
+        if k in seen:
+            raise yaml.constructor.ConstructorError(
+                None,
+                None,
+                f"key {k!r} appears twice (first on line {seen[k] + 1}); the second would win",
+                key_node.start_mark,
+            )
+        seen[k] = key_node.start_mark.line
+    return loader.construct_mapping(node)
+
+
+_ConfigLoader.add_constructor("tag:yaml.org,2002:map", _mapping_no_duplicates)
+
+
+def parse_yaml(text: str, name: str) -> Any:
+    """``text`` as YAML; a syntax error becomes one :class:`ConfigError` line,
+    ``NAME:LINE:COLUMN: problem``."""
+    try:
+        return yaml.load(text, Loader=_ConfigLoader)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"{name}:{mark.line + 1}:{mark.column + 1}" if mark is not None else name
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        context = getattr(exc, "context", None)
+        detail = f"{problem} ({context})" if context and context != problem else problem
+        raise ConfigError(f"{where}: not valid YAML: {detail}") from exc
+
+
+def read_text_file(path: str | Path, what: str = "config") -> str:
+    """A UTF-8 text file's contents; unreadable or not text -> one-line :class:`ConfigError`."""
+    p = Path(path)
+    if p.is_dir():
+        raise ConfigError(f"{what} {p} is a folder, not a file")
+    try:
+        data = p.read_bytes()
+    except OSError as exc:
+        raise ConfigError(f"cannot read {what} {p}: {exc.strerror or exc}") from exc
+    if data.startswith(b"\xef\xbb\xbf"):
+        data = data[3:]  # a UTF-8 byte-order mark, as some editors write
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        hint = " (UTF-16? save it as UTF-8)" if data[:2] in (b"\xff\xfe", b"\xfe\xff") else ""
+        raise ConfigError(
+            f"{what} {p} is not UTF-8 text (byte {exc.start}: {data[exc.start]:#04x}){hint}"
+        ) from exc
+
+
 def load_config(path: str | Path | None) -> Config:
     """Read a vehicle config file; ``None`` gives the built-in defaults (the simulator)."""
     if path is None:
         return Config()
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError(f"cannot read config {p}: {exc.strerror or exc}") from exc
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{p}: not valid YAML: {exc}") from exc
+    data = parse_yaml(read_text_file(p), str(p))
     if data is None:
         data = {}
     if not isinstance(data, Mapping):

@@ -11,7 +11,7 @@ i.e. the receiver is MSP — and in which channel order), the Zenoh endpoints (t
 can listen, connect endpoints answer, the ground gateway's key files are there).
 
 Each line is ``OK``, ``WARN`` or ``FAIL``, what was found and, when not OK, how to fix it.
-Exit 1 when any check FAILs, else 0. ``--json`` prints one JSON object instead.
+Exit 2 when the config does not load, 1 when any other check FAILs, else 0. ``--json`` prints one JSON object instead.
 
 The receiver probe sends SET_RAW_RC for ~0.3 s with throttle at its minimum and every AUX
 channel low (disarmed) and small, distinct stick offsets, then reads MSP_RC back; it is
@@ -33,7 +33,14 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from loadcam.config import CameraConfig, Config, ConfigError, load_config
+from loadcam.config import (
+    CameraConfig,
+    Config,
+    ConfigError,
+    load_config,
+    parse_yaml,
+    read_text_file,
+)
 from loadcam.errors import CliError
 from loadcam.msp import fcsettings
 
@@ -116,10 +123,16 @@ def check_config(path: str | None) -> tuple[Check, Config | None]:
             "config", "no --config: checking the built-in defaults", "pass --config FILE"
         ), Config()
     try:
+        parse_yaml(read_text_file(path), path)
+    except ConfigError as exc:
+        return _fail("config", str(exc), "pass a readable UTF-8 YAML file to --config"), None
+    try:
         cfg = load_config(path)
     except ConfigError as exc:
         return _fail(
-            "config", str(exc), "edit the key named above (loadcam/config.py lists every key)"
+            "config",
+            str(exc),
+            "edit the key named above (config/reference.yaml lists every key)",
         ), None
     return _ok("config", f"{path} loads (vehicle {cfg.vehicle.id})"), cfg
 
@@ -530,7 +543,16 @@ def _connect_checks(ep: str, host: str, port: int) -> list[Check]:
 
 
 def check_bus(cfg: Config) -> list[Check]:
+    from loadcam.bus.session import BusError, build_config
+
     out: list[Check] = []
+    try:
+        build_config(cfg.bus)
+    except BusError as exc:
+        out.append(_fail("bus", str(exc), "fix bus.zenoh_config or the endpoints"))
+    else:
+        if cfg.bus.zenoh_config:
+            out.append(_ok("bus", f"Zenoh config {cfg.bus.zenoh_config} loads"))
     for role, endpoints, checks in (
         ("listen", cfg.bus.listen, _listen_checks),
         ("connect", cfg.bus.connect, _connect_checks),
@@ -676,4 +698,6 @@ def run(args: argparse.Namespace) -> int:
     else:
         warned = sum(1 for c in checks if c.level == "WARN")
         print(f"doctor: {len(checks)} checks, {len(failed)} FAIL, {warned} WARN", flush=True)
+    if any(c.name == "config" for c in failed):
+        return 2  # bad input, as for every sub-command
     return 1 if failed else 0

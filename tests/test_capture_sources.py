@@ -184,8 +184,10 @@ def test_record_writes_a_recording_that_reads_back(tmp_path: Path) -> None:
             f"frames:{tmp_path / 'in'}",
             "--out",
             str(out),
-            "--frames",
+            "--frames",  # the old spelling of --max-frames, kept for one release
             "2",
+            "--format",
+            "png",
         ],
         capture_output=True,
         text=True,

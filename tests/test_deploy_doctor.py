@@ -275,7 +275,7 @@ def test_bad_config_fails_alone(tmp_path: Path, capsys: pytest.CaptureFixture[st
     bad = tmp_path / "bad.yaml"
     bad.write_text("control: {rate_hz: 0}\n")
     code, checks = _doctor(capsys, "--config", str(bad))
-    assert code == 1
+    assert code == 2  # bad input, as for every sub-command
     assert (
         list(checks) == ["config"]
         and "control.rate_hz must be in" in checks["config"][0]["message"]

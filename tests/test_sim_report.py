@@ -151,7 +151,8 @@ def test_comparisons_and_targets() -> None:
             "residual_swing_deg": 0.5,
             "rms_swing_deg": 1.0,
             "peak_swing_deg": 5.0,
-            "settling_s": 4.0,
+            "settling_s": 2.805999999999999,
+            "detection_rate": 0.9031,
         },
         "step_no_swing_free": {
             "residual_swing_deg": 5.0,
@@ -178,6 +179,9 @@ def test_comparisons_and_targets() -> None:
     }
     text = report.format_report({**rep, "targets": report.targets(rep)})
     assert "NOT MET" in text and "step_no_swing_free" in text
+    # figures are printed to their precision, with units (not 2.805999999999999)
+    assert "target step swing settling: 2.81 s (want <= 6 s) -> MET" in text
+    assert "90.3%" in text and "2.805999" not in text
 
 
 def test_controller_figures_from_its_black_box(tmp_path: Path) -> None:

@@ -319,7 +319,7 @@ def test_topics_constant_used():
 def test_sigterm_while_the_camera_is_reconnecting():
     """A live source stuck reconnecting (no such device) does not keep the tracker alive."""
     port = free_port()
-    proc = track("--source", "camera:/dev/video-loadcam-none", "--listen", ep(port))
+    proc = track("--source", "camera:/dev/video-loadcam-none", "--wait", "0", "--listen", ep(port))
     ground = Bus(open_session(BusConfig(listen=[], connect=[ep(port)])), "sim1")
     try:
         status = ground.latest("status")

@@ -43,7 +43,6 @@ from loadcam.track.pipeline import Tracker
 from loadcam.types import Frame
 
 MODES = ("level", "servo", "fixed")
-RECORDINGS = Path(__file__).resolve().parents[2] / "recorded_frames"
 
 
 def cable_angle_deg(a: Any, b: Any) -> float:
@@ -311,7 +310,11 @@ def synthetic(n: int) -> dict[str, Any]:
     return tally.summary()
 
 
-def recordings(root: Path = RECORDINGS) -> dict[str, Any]:
+def recordings(root: Path | None = None) -> dict[str, Any]:
+    from loadcam.benchmarks import recordings_root
+
+    if root is None:
+        root = recordings_root()
     out: dict[str, Any] = {}
     for folder in (
         sorted(p for p in root.iterdir() if (p / "meta.jsonl").is_file()) if root.is_dir() else []

@@ -30,11 +30,11 @@ import struct
 import subprocess
 import sys
 import threading
-from pathlib import Path
 from typing import Any
 
 import msgspec
 
+from loadcam.benchmarks import recording
 from loadcam.bus import topics
 from loadcam.schema import Load
 
@@ -42,7 +42,6 @@ RATE_HZ = 200.0
 WARMUP = 20  # first messages of each kind, not measured
 RAW_KEY = "loadcam_bench/raw"
 END_KEY = "loadcam_bench/end"
-ROOT = Path(__file__).resolve().parents[2]
 
 
 class StampedLoad(Load, frozen=True, kw_only=True, omit_defaults=True):
@@ -51,9 +50,6 @@ class StampedLoad(Load, frozen=True, kw_only=True, omit_defaults=True):
 
     bench_t_in_ns: int
     bench_detect_ns: int
-
-
-SWING = ROOT / "recorded_frames" / "swing"
 
 
 def _free_port() -> int:
@@ -117,8 +113,9 @@ def _frames(n_distinct: int) -> list[Any]:
     from loadcam.capture import open_source
     from loadcam.config import load_config
 
-    cfg = load_config(SWING / "config.yaml")
-    src = open_source(f"frames:{SWING}", cfg, on_error=None)
+    swing = recording("swing")
+    cfg = load_config(swing / "config.yaml")
+    src = open_source(f"frames:{swing}", cfg, on_error=None)
     frames = []
     for f in src:
         frames.append(f)
@@ -138,7 +135,7 @@ def run(quick: bool = False) -> dict[str, Any]:
 
     n = 400 if quick else 2000
     n_raw = 300 if quick else 1000
-    cfg = load_config(SWING / "config.yaml")
+    cfg = load_config(recording("swing") / "config.yaml")
     vid = cfg.vehicle.id
     port = _free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
@@ -162,7 +159,7 @@ def run(quick: bool = False) -> dict[str, Any]:
     sub = subprocess.Popen(
         [sys.executable, "-m", "loadcam.benchmarks.bus", "--subscriber", "--connect", endpoint,
          "--vehicle", vid, "--raw", str(n_raw), "--load", str(n), "--timeout", str(60 + n / 50)],
-        stdout=subprocess.PIPE, text=True, cwd=ROOT,
+        stdout=subprocess.PIPE, text=True,
     )  # fmt: skip
     try:
         assert sub.stdout is not None

@@ -21,6 +21,7 @@ table as it stood at the end of it (the clock is the recorded receive time).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -36,6 +37,7 @@ from loadcam.errors import CliError
 
 STALE_AFTER_S = topics.TOPICS["status"].stale_after_s()  # 3 status periods
 CLEAR = "\x1b[H\x1b[2J"
+DEFAULT_WAIT_S = 10.0
 
 
 @dataclass
@@ -182,25 +184,55 @@ def record_line(item: Received) -> dict[str, Any]:
     return line
 
 
+class RecordError(ValueError):
+    """A file that is not a ``monitor --record`` recording (the whole file, not one line)."""
+
+
+def _record_item(text: bytes) -> Received:
+    line = json.loads(text.decode("utf-8"))
+    if not isinstance(line, dict):
+        raise ValueError(f"a line must be a JSON object, got {type(line).__name__}")
+    missing = [k for k in ("key", "t_rx_ns") if k not in line]
+    if missing:
+        raise ValueError(f"no {' or '.join(repr(k) for k in missing)} field")
+    vid, topic = topics.parse_key(str(line["key"]))
+    t_rx = line["t_rx_ns"]
+    if not isinstance(t_rx, int) or isinstance(t_rx, bool):
+        raise ValueError("t_rx_ns must be an integer")
+    return Received(str(line["key"]), vid, topic, t_rx, line.get("msg"))
+
+
 def read_record(path: Path) -> Iterator[Received | str]:
-    """The messages of a recording, in order; a bad line yields its one-line reason."""
-    with path.open(encoding="utf-8") as f:
+    """The messages of a recording, in order; a bad line yields its one-line reason.
+    Raises :class:`RecordError` when the first line is not a record at all (a wrong file)."""
+    shaped = 0  # lines that are records, whether or not their message checks out
+    with path.open("rb") as f:
         for n, text in enumerate(f, 1):
             if not text.strip():
                 continue
             try:
-                line = json.loads(text)
-                vid, topic = topics.parse_key(str(line["key"]))
-                t_rx = line["t_rx_ns"]
-                if not isinstance(t_rx, int):
-                    raise ValueError("t_rx_ns must be an integer")
-                msg = line.get("msg")
-                if msg is not None:
-                    msg = topics.from_json(topic, msg)
-            except (ValueError, KeyError, TypeError, topics.MessageError) as exc:
-                yield f"{path}:{n}: {exc}"
+                item = _record_item(text)
+            except UnicodeDecodeError:
+                reason = "not UTF-8 text"
+            except json.JSONDecodeError as exc:
+                reason = f"not a JSON line ({exc.msg} at column {exc.colno})"
+            except (ValueError, TypeError, topics.MessageError) as exc:
+                reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            else:
+                shaped += 1
+                try:
+                    if item.msg is not None:
+                        item = dataclasses.replace(item, msg=topics.from_json(item.topic, item.msg))
+                except (ValueError, TypeError, topics.MessageError) as exc:
+                    yield f"{path}:{n}: {exc}"
+                    continue
+                yield item
                 continue
-            yield Received(str(line["key"]), vid, topic, t_rx, msg)
+            if shaped == 0:
+                raise RecordError(
+                    f"{path} is not a `loadcam monitor --record` recording (line {n}: {reason})"
+                )
+            yield f"{path}:{n}: {reason}"
 
 
 def replay(path: Path, out: IO[str] = sys.stdout, *, json_lines: bool = False) -> Fleet:
@@ -235,6 +267,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--record", metavar="DIR", help="record every message as JSON lines")
     parser.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
     parser.add_argument("--replay", metavar="FILE", help="render the table from a recording")
+    parser.add_argument(
+        "--wait",
+        type=float,
+        default=DEFAULT_WAIT_S,
+        metavar="S",
+        help="with --connect: give up (exit 1) when no Zenoh peer or router answers within "
+        f"S seconds (default {DEFAULT_WAIT_S:g}; 0 = keep trying for ever)",
+    )
     add_bus_arguments(parser)
 
 
@@ -246,6 +286,46 @@ def _iter_live(q: Any, end_ns: int | None) -> Iterable[Received | None]:
         yield q.get(0.1)
 
 
+def zenoh_neighbours(bus: Any) -> int:
+    """Zenoh peers and routers the bus's session is connected to right now."""
+    import zenoh
+
+    try:
+        info = bus.session.info
+        return len(list(info.peers_zid())) + len(list(info.routers_zid()))
+    except zenoh.ZError:  # a session closing under us
+        return 0
+
+
+class Reach:
+    """Did a ``--connect`` endpoint answer within ``wait_s``? Checked twice a second."""
+
+    def __init__(self, bus: Any, endpoints: list[str], wait_s: float) -> None:
+        from loadcam.timing import now_ns
+
+        self.bus, self.endpoints = bus, endpoints
+        self.deadline = now_ns() + int(wait_s * 1e9) if endpoints and wait_s > 0 else None
+        self.wait_s = wait_s
+        self.reached = not endpoints
+        self._next = 0
+
+    def failed(self, now: int) -> str | None:
+        """None while reached or still in time; else the one-line reason to give up."""
+        if self.reached or self.deadline is None or now < self._next:
+            return None
+        self._next = now + 500_000_000
+        if zenoh_neighbours(self.bus) > 0:
+            self.reached = True
+            return None
+        if now < self.deadline:
+            return None
+        return (
+            f"nothing answered at {', '.join(self.endpoints)} within {self.wait_s:g} s "
+            "(is the vehicle's loadcam or gateway running, and the address right? "
+            "--wait 0 keeps trying)"
+        )
+
+
 def run(args: argparse.Namespace) -> int:
     from loadcam.bus.session import config_from_args, open_bus
     from loadcam.config import load_config
@@ -253,11 +333,18 @@ def run(args: argparse.Namespace) -> int:
 
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise CliError(f"--duration must be > 0 seconds, got {args.duration}")
+    if not (math.isfinite(args.wait) and args.wait >= 0):
+        raise CliError(f"--wait must be >= 0 seconds, got {args.wait}")
     if args.replay:
         path = Path(args.replay)
         if not path.is_file():
             raise CliError(f"--replay {path}: no such file")
-        replay(path, json_lines=args.json)
+        try:
+            replay(path, json_lines=args.json)
+        except RecordError as exc:
+            raise CliError(str(exc)) from exc
+        except OSError as exc:
+            raise CliError(f"--replay {path}: {exc.strerror or exc}") from exc
         return 0
     preview_dir = _out_dir(args.preview, "--preview")
     record_dir = _out_dir(args.record, "--record")
@@ -280,8 +367,13 @@ def run(args: argparse.Namespace) -> int:
         next_draw = now_ns() + redraw_ns
         previews: dict[str, int] = {}
         end = None if args.duration is None else now_ns() + int(args.duration * 1e9)
+        reach = Reach(bus, list(cfg.bus.connect), args.wait)
         try:
             for item in _iter_live(q, end):
+                why = reach.failed(now_ns())
+                if why is not None:
+                    print(f"loadcam monitor: {why}", file=sys.stderr, flush=True)
+                    return 1
                 if item is not None:
                     fleet.add(item)
                     line = record_line(item)

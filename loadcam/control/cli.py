@@ -74,6 +74,12 @@ def run(args: argparse.Namespace) -> int:
     finally:
         for s, h in previous.items():
             signal.signal(s, h)
+    if not proc.fc_answered():
+        print(
+            f"loadcam control: the FC at {url} never answered ({proc.fc_reason or 'no reply'})",
+            file=sys.stderr,
+        )
+        return 1
     return 0
 
 
@@ -144,6 +150,8 @@ class ControlProcess:
             blackbox=blackbox, say=self.say, fc_name=fc_url,
         )  # fmt: skip
         self._stop = False
+        self._fc_said = "up"
+        self.fc_reason = ""
 
     # what tests and the progress line look at
     @property
@@ -195,6 +203,7 @@ class ControlProcess:
                     keeper = RateKeeper(pacer.rate_hz)
                     self.say(f"loop {pacer.text()}")
                 loop.overruns = overruns_before + keeper.overruns
+                self._say_fc_link()
                 if now >= next_progress:
                     next_progress = now + int(PROGRESS_S * 1e9)
                     line = (
@@ -209,6 +218,22 @@ class ControlProcess:
                 keeper.keep_time()
         finally:
             self.shutdown()
+
+    def _say_fc_link(self) -> None:
+        """One line when the FC link goes down or comes up (the reason, at once)."""
+        state = self.fc.link_state
+        if state == self._fc_said or state == "reconnecting":
+            return
+        if state == "up":
+            self.say(f"FC {self.fc_url}: link up")
+        else:
+            self.fc_reason = self.fc.last_error
+            self.say(f"FC {self.fc_url}: {self.fc_reason}; retrying")
+        self._fc_said = state
+
+    def fc_answered(self) -> bool:
+        """Whether the FC sent any reply during the run."""
+        return self.fc.counters.get("frames_rx", 0) > 0
 
     def shutdown(self) -> None:
         """A neutral, disarmed frame, then close everything."""

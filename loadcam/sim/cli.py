@@ -69,7 +69,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--vision",
         choices=("model", "render"),
-        default="render",
+        default=None,
         help="--fast only: renderer + tracker pipeline (render, default) or truth + noise (model)",
     )
     parser.add_argument(
@@ -244,6 +244,12 @@ def run(args: argparse.Namespace) -> int:
         )
     if args.settle_s is not None and not 0.0 <= args.settle_s <= 600.0:
         raise CliError(f"--settle-s must be in 0..600, got {args.settle_s}")
+    if args.vision is not None and not args.fast:
+        raise CliError(
+            f"--vision {args.vision} needs --fast (a real-time run always renders the camera "
+            "and runs the real tracker)"
+        )
+    vision = args.vision or "render"
     names = scenario_list(args.scenario)
     cfg = config_from_args(args)
     if args.fc != "sim" and not args.fc.startswith("betaflight-sitl"):
@@ -286,7 +292,7 @@ def run(args: argparse.Namespace) -> int:
             plots=not args.no_plots,
             announce=lambda text: print(text, file=sys.stderr, flush=True),
             fast=args.fast,
-            vision=args.vision,
+            vision=vision,
             fc_spec=args.fc,
         )
     except runner.SimError as exc:

@@ -30,7 +30,9 @@ Figures (per scenario; swing in degrees, from the truth):
 * ``tracking_rms_m``: RMS distance vehicle - reference from the manoeuvre's start on;
 * ``estimator_rms_deg``: RMS of the tracker's swing error (both axes, vector norm)
   against the truth interpolated to each frame's capture time, valid estimates only;
-  ``detection_rate``: valid / all load messages after release;
+  ``detection_rate``: valid / all load messages after release (the load in the air);
+  ``detection_rate_all_frames``: the same over every frame, also while the load stands
+  on the ground (the tracker's own log counts these);
 * ``slack_s``: how long the cable was slack while airborne (from the hover on);
 * from the controller's black box (real-time runs): the modes it flew and its events,
   ``controller_unexpected_modes`` (failsafe, manual: a finding), its swing estimate's RMS
@@ -229,7 +231,12 @@ def estimator_figures(
     if n_all == 0 or len(t_truth) < 2:
         return {"estimator_rms_deg": None, "detection_rate": None, "frames": n_all}
     inside = valid & (t_cap >= t_truth[0]) & (t_cap <= t_truth[-1])
-    out: dict[str, Any] = {"frames": n_all, "detection_rate": float(np.sum(valid)) / n_all}
+    out: dict[str, Any] = {
+        "frames": n_all,
+        "detection_rate": float(np.sum(valid)) / n_all,
+        # every frame, also on the ground before take-off (what the tracker's log says)
+        "detection_rate_all_frames": float(np.mean(track["valid"] > 0.5)),
+    }
     if not np.any(inside):
         out["estimator_rms_deg"] = None
         return out
@@ -378,19 +385,23 @@ def _fmt(v: Any, unit: str = "") -> str:
     return f"{v}{unit}"
 
 
+def _pct(v: Any) -> str:
+    return "n/a" if v is None else f"{100.0 * v:.1f}%"
+
+
 def format_report(report: Mapping[str, Any]) -> str:
     """The report as a few lines of text (what ``loadcam sim`` prints)."""
     lines = [f"flight controller: {report['fc']}"] if report.get("fc") else []
     lines += [
         f"{'scenario':<22} {'sf':>3} {'peak':>7} {'resid5s':>8} {'settle':>7} {'rms':>6} "
-        f"{'track':>7} {'est':>6} {'det':>5}"
+        f"{'track':>7} {'est':>6} {'det':>6}"
     ]
     for name, f in report.get("scenarios", {}).items():
         lines.append(
             f"{name:<22} {_fmt(f.get('swing_free')):>3} {_fmt(f.get('peak_swing_deg'), '°'):>7} "
             f"{_fmt(f.get('residual_swing_deg'), '°'):>8} {_fmt(f.get('settling_s'), 's'):>7} "
             f"{_fmt(f.get('rms_swing_deg'), '°'):>6} {_fmt(f.get('tracking_rms_m'), 'm'):>7} "
-            f"{_fmt(f.get('estimator_rms_deg'), '°'):>6} {_fmt(f.get('detection_rate')):>5}"
+            f"{_fmt(f.get('estimator_rms_deg'), '°'):>6} {_pct(f.get('detection_rate')):>6}"
         )
     for name, f in report.get("scenarios", {}).items():
         if "controller_modes" in f:
@@ -428,8 +439,9 @@ def format_report(report: Mapping[str, Any]) -> str:
         )
     lines += camera_off_lines(report.get("camera_off", {}))
     for t in report.get("targets", []):
+        value = _fmt(t["value"], t.get("unit", ""))
         lines.append(
-            f"target {t['name']}: {t['value']} (want {t['want']}) -> {'MET' if t['met'] else 'NOT MET'}"
+            f"target {t['name']}: {value} (want {t['want']}) -> {'MET' if t['met'] else 'NOT MET'}"
         )
     return "\n".join(lines)
 
@@ -456,6 +468,7 @@ def targets(report: Mapping[str, Any]) -> list[dict[str, Any]]:
             {
                 "name": "step swing settling",
                 "value": s,
+                "unit": " s",
                 "want": "<= 6 s",
                 "met": s is not None and s <= 6.0,
             }

@@ -1,11 +1,14 @@
 """``loadcam track``: frames from a source -> :class:`Tracker` -> sinks.
 
     loadcam track [--config FILE] --source SRC [--jsonl PATH|-] [--no-bus] [--max-frames N]
+                  [--wait S]
 
 Sinks receive every ``load`` message as a dict: ``--jsonl`` writes each as one line, the
 exact bytes of the bus message (``loadcam.bus.topics.encode("load", ...)``). Without
 ``--config`` a recording's own ``config.yaml`` is used when it has one, else the defaults.
-On a finite source every frame is processed and the command exits 0. Progress goes to stderr
+On a finite source every frame is processed and the command exits 0 (2 when not one frame
+could be read). A live camera runs until stopped: it is reopened whenever it fails, but one
+that never gives a first frame within ``--wait`` stops the tracker with exit 1. Progress goes to stderr
 once a second, a summary at the end.
 """
 
@@ -20,7 +23,7 @@ from typing import IO
 
 from loadcam.bus.topics import encode
 from loadcam.capture import SPEC_FORMS, FrameSource, SourceError, open_source
-from loadcam.config import Config, load_config
+from loadcam.config import Config, load_config, replace_section
 from loadcam.errors import CliError
 from loadcam.schema import Load
 from loadcam.timing import now_ns
@@ -47,6 +50,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--no-bus", action="store_true", help="do not publish on Zenoh (offline run)"
     )
     parser.add_argument("--max-frames", type=int, metavar="N", help="stop after N frames")
+    parser.add_argument(
+        "--wait",
+        type=float,
+        metavar="S",
+        help="a camera that gives no first frame within S seconds stops the tracker (exit 1); "
+        "after its first frame a camera is reopened for ever. Overrides "
+        "capture.first_frame_timeout_s (default 10; 0 = keep trying, never stop by itself)",
+    )
     from loadcam.bus.session import add_bus_arguments
 
     add_bus_arguments(parser)
@@ -145,11 +156,19 @@ def _config(args: argparse.Namespace, source: FrameSource) -> Config:
     return Config()
 
 
+def _with_wait(cfg: Config, wait_s: float | None) -> Config:
+    if wait_s is None:
+        return cfg
+    return replace_section(cfg, "capture", {"first_frame_timeout_s": wait_s})
+
+
 def run(args: argparse.Namespace) -> int:
 
     if args.max_frames is not None and args.max_frames <= 0:
         raise CliError(f"--max-frames must be > 0, got {args.max_frames}")
-    base = load_config(args.config) if args.config else Config()
+    if args.wait is not None and not (args.wait >= 0 and args.wait < float("inf")):
+        raise CliError(f"--wait must be >= 0 seconds, got {args.wait}")
+    base = _with_wait(load_config(args.config) if args.config else Config(), args.wait)
     bus = None
     from loadcam.bus.session import config_from_args
 
@@ -167,7 +186,7 @@ def run(args: argparse.Namespace) -> int:
     sinks: list[Sink] = []
     jsonl: JsonlSink | None = None
     try:
-        cfg = _config(args, source)
+        cfg = _with_wait(_config(args, source), args.wait)
         tracker = Tracker(cfg, live=source.live)
         if args.jsonl:
             try:
@@ -195,7 +214,13 @@ def run(args: argparse.Namespace) -> int:
             # The reader of --jsonl - went away (e.g. `| head`): stop quietly.
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
             jsonl = None
+        except SourceError as exc:  # a live source that never delivered (no camera there)
+            print(f"loadcam track: {exc}", file=sys.stderr, flush=True)
+            return 1
         progress.summary()
+        if tracker.frames == 0 and not source.live and sum(source.errors.values()):
+            errors = ", ".join(f"{k} {v}" for k, v in sorted(source.errors.items()))
+            raise CliError(f"no readable frame in {args.source} ({errors})")
     finally:
         if jsonl is not None:
             jsonl.close()

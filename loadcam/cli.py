@@ -12,8 +12,10 @@ import argparse
 import importlib
 import os
 import select
+import shutil
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 from loadcam import __version__
 from loadcam.errors import CliError as CliError  # re-exported
@@ -93,6 +95,20 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 141
         print(f"loadcam {args.command}: the other end closed the connection", file=sys.stderr)
         return 1
+
+
+def command_prefix() -> str:
+    """How to run loadcam again from this shell, for commands printed to the user:
+    ``loadcam`` when that is on PATH, else the entry point's path (``.venv/bin/loadcam``),
+    else ``python -m loadcam``."""
+    entry = Path(sys.executable).parent / "loadcam"
+    on_path = shutil.which("loadcam")
+    if on_path and entry.is_file() and Path(on_path).resolve() == entry.resolve():
+        return "loadcam"
+    if entry.is_file():
+        rel = os.path.relpath(entry)
+        return rel if not rel.startswith("..") else str(entry)
+    return f"{sys.executable} -m loadcam"
 
 
 def _stdout_closed() -> bool:

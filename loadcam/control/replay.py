@@ -131,6 +131,12 @@ def table(summary: dict[str, ModeSummary]) -> str:
     return "\n".join(lines)
 
 
+# The setpoint the position law flies to: the reference plus the swing-damping offset
+# (eqs 7.34-7.35), so in swing-free modes it leads the vehicle while the load swings.
+SP_NORTH = "setpoint north (ref + swing offset)"
+SP_EAST = "setpoint east (ref + swing offset)"
+
+
 def plot_log(rows: list[dict[str, str]], path: str | Path, title: str = "") -> Path:
     from loadcam import plot
 
@@ -144,19 +150,19 @@ def plot_log(rows: list[dict[str, str]], path: str | Path, title: str = "") -> P
         t,
         {
             "north": col("pos_n"),
-            "sp north": col("sp_n"),
+            SP_NORTH: col("sp_n"),
             "east": col("pos_e"),
-            "sp east": col("sp_e"),
+            SP_EAST: col("sp_e"),
         },
         ylabel="position (m)",
-        styles={"sp north": "--", "sp east": "--"},
+        styles={SP_NORTH: "--", SP_EAST: "--"},
     )
     plot.lines(
         axes[1],
         t,
-        {"height": [-v for v in col("pos_d")], "sp height": [-v for v in col("sp_d")]},
+        {"height": [-v for v in col("pos_d")], "setpoint height": [-v for v in col("sp_d")]},
         ylabel="height (m)",
-        styles={"sp height": "--"},
+        styles={"setpoint height": "--"},
     )
     on_model = [r.get("swing_source") == "model" for r in rows]
     swing_lines = {
@@ -176,7 +182,7 @@ def plot_log(rows: list[dict[str, str]], path: str | Path, title: str = "") -> P
     )
     for ax in axes:
         plot.shade_spans(ax, t, modes)
-    axes[0].legend(loc="upper right", fontsize="small", ncol=4)
+    axes[0].legend(loc="upper right", fontsize="small", ncol=2)
     return plot.save(fig, path)
 
 

@@ -130,6 +130,7 @@ def run_many(
     fast: bool = False,
     vision: str = "model",
     fc_spec: str = "sim",
+    bus_port: int | None = None,
 ) -> dict[str, Any]:
     """Run the named scenarios one after the other; returns the report (module docstring)."""
     from loadcam.sim import runner
@@ -150,7 +151,13 @@ def run_many(
             results[name] = run_fast(cfg, sc, out / name, vision=vision, status=status)
         else:
             results[name] = runner.run_scenario(
-                cfg, sc, out / name, status=status, announce=announce, fc_spec=fc_spec
+                cfg,
+                sc,
+                out / name,
+                status=status,
+                announce=announce,
+                fc_spec=fc_spec,
+                bus_port=bus_port,
             )
     return build_report(cfg, names, out, results, plots=plots, fast=fast, vision=vision)
 
@@ -235,7 +242,17 @@ def _sigterm(_signum: int, _frame: FrameType | None) -> None:
     raise KeyboardInterrupt
 
 
+def _write_json(path: Path, rep: dict[str, Any]) -> None:
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(rep, indent=2) + "\n", encoding="utf-8")
+    except OSError as exc:
+        raise CliError(f"cannot write --report-json {path}: {exc.strerror or exc}") from exc
+    print(f"wrote {path}")
+
+
 def run(args: argparse.Namespace) -> int:
+    from loadcam.cli import command_prefix
     from loadcam.sim import report, runner
 
     if args.after_s is not None and args.after_s < 5.0:
@@ -277,9 +294,10 @@ def run(args: argparse.Namespace) -> int:
         rep = build_report(cfg, have, out, results, plots=not args.no_plots)
         rep["driver"] = "recomputed from the logs"
         print(report.format_report(rep))
+        print(report.format_legend(rep))
+        print(report.describe_outputs(rep, command_prefix()))
         if args.report_json:
-            Path(args.report_json).write_text(json.dumps(rep, indent=2) + "\n", encoding="utf-8")
-            print(f"wrote {args.report_json}")
+            _write_json(Path(args.report_json), rep)
         return 0
     old = signal.signal(signal.SIGTERM, _sigterm)
     try:
@@ -301,7 +319,8 @@ def run(args: argparse.Namespace) -> int:
     finally:
         signal.signal(signal.SIGTERM, old)
     print(report.format_report(rep))
+    print(report.format_legend(rep))
+    print(report.describe_outputs(rep, command_prefix()))
     if args.report_json:
-        Path(args.report_json).write_text(json.dumps(rep, indent=2) + "\n", encoding="utf-8")
-        print(f"wrote {args.report_json}")
+        _write_json(Path(args.report_json), rep)
     return 0

@@ -5,8 +5,10 @@ The simulated drone carries a 15 % load on a 1 m cable at 1.8 m; the real ``load
 track`` sees it through a simulated 30 fps camera with 40 ms latency and the real ``loadcam
 control`` flies it over MSP. The status line shows the run; the report at the end compares
 the residual swing 5 s after the step; plots and logs go to ``--out`` (default
-``demo_out``). Attach ``loadcam monitor`` from another terminal with the command printed at
-the start of each run.
+``demo_out``). Every run's simulator listens on one fixed Zenoh endpoint
+(``tcp/127.0.0.1:7450``, ``--port``), so one ``loadcam monitor`` started from another terminal
+(the demo prints the command) follows both runs. Under the report: what each column means,
+where the plots are and what each shows, and the commands to look again.
 """
 
 from __future__ import annotations
@@ -22,6 +24,14 @@ from loadcam.errors import CliError
 DEMO_SCENARIOS = ["step", "step_no_swing_free"]
 SETTLE_S = 2.0
 AFTER_S = 8.0
+DEMO_PORT = 7450
+
+STATUS_LEGEND = (
+    "status line: t = the run's clock, the phase, swing = cable angle from the vertical, "
+    "pos = vehicle (north, east, height) m, mode = the controller's, fc = the simulated "
+    "flight controller, frames = camera frames rendered, loads = tracker messages received, "
+    "lag = how far the physics is behind the host clock"
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -34,26 +44,48 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--report-json", metavar="PATH", help="also write the report as JSON")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    parser.add_argument(
+        "--port",
+        type=int,
+        default=DEMO_PORT,
+        metavar="N",
+        help=f"the simulator's Zenoh port on 127.0.0.1, the same for every run so one monitor "
+        f"follows them (default {DEMO_PORT}; 0 = a free port per run)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
+    from loadcam.cli import command_prefix
     from loadcam.config import load_config
     from loadcam.sim import report, runner
     from loadcam.sim.cli import _sigterm, run_many
 
+    if not 0 <= args.port <= 65535:
+        raise CliError(f"--port must be in 0..65535, got {args.port}")
     cfg = load_config(args.config)
     out = Path(args.out)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise CliError(f"cannot create --out {out}: {exc.strerror or exc}") from exc
-    print(
+    say = lambda text: print(text, file=sys.stderr, flush=True)  # noqa: E731
+    cmd = command_prefix()
+    port = args.port or None
+    if port is not None and not runner.port_free(port):
+        say(f"loadcam demo: port {port} is in use: each run takes a free port instead")
+        port = None
+    say(
         "loadcam demo: a 1 m step at 1.8 m height with a "
         f"{cfg.load.cable_length_m:g} m cable, first with swing-free control, then without "
-        "(under a minute: each run takes off, hovers, steps and holds)",
-        file=sys.stderr,
-        flush=True,
+        "(under a minute: each run takes off, hovers, steps and holds)"
     )
+    if port is not None:
+        endpoint = f"tcp/127.0.0.1:{port}"
+        say(
+            f"watch both runs from another terminal: {cmd} monitor --connect {endpoint} "
+            "--listen none --wait 0"
+        )
+    say(STATUS_LEGEND)
     old = signal.signal(signal.SIGTERM, _sigterm)
     try:
         rep = run_many(
@@ -63,7 +95,8 @@ def run(args: argparse.Namespace) -> int:
             settle_s=SETTLE_S,
             after_s=AFTER_S,
             plots=not args.no_plots,
-            announce=lambda text: print(text, file=sys.stderr, flush=True),
+            announce=say,
+            bus_port=port,
         )
     except runner.SimError as exc:
         print(f"loadcam demo: {exc}", file=sys.stderr)
@@ -71,9 +104,14 @@ def run(args: argparse.Namespace) -> int:
     finally:
         signal.signal(signal.SIGTERM, old)
     print(report.format_report(rep))
-    if rep.get("plots"):
-        print("plots: " + ", ".join(rep["plots"]))
+    print(report.format_legend(rep))
+    print(report.describe_outputs(rep, cmd))
     if args.report_json:
-        Path(args.report_json).write_text(json.dumps(rep, indent=2) + "\n", encoding="utf-8")
-        print(f"wrote {args.report_json}")
+        path = Path(args.report_json)
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(json.dumps(rep, indent=2) + "\n", encoding="utf-8")
+        except OSError as exc:
+            raise CliError(f"cannot write --report-json {path}: {exc.strerror or exc}") from exc
+        print(f"wrote {path}")
     return 0

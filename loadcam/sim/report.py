@@ -446,6 +446,81 @@ def format_report(report: Mapping[str, Any]) -> str:
     return "\n".join(lines)
 
 
+COLUMN_LEGEND = (
+    ("sf", "swing-free control on (yes) or off (no)"),
+    ("peak", "largest swing (cable angle from the vertical) from the manoeuvre on"),
+    ("resid5s", "largest swing 5 s after the manoeuvre ends, over 1.5 pendulum periods"),
+    ("settle", f"time from the manoeuvre's end until the swing stays below {SETTLED_DEG:g}°"),
+    ("rms", "RMS swing from the manoeuvre on"),
+    ("track", "RMS distance of the vehicle from its reference path"),
+    ("est", "RMS error of the tracker's swing angles against the simulator's truth"),
+    ("det", "frames with a valid detection while the load is in the air"),
+)
+
+
+def format_legend(report: Mapping[str, Any]) -> str:
+    """What the table's columns mean (printed under it), with the tracker's detection rate
+    over every frame as its own log counts it."""
+    lines = ["columns:"] + [f"  {name:<8} {text}" for name, text in COLUMN_LEGEND]
+    rates = [
+        f"{name} {_pct(f['detection_rate_all_frames'])}"
+        for name, f in report.get("scenarios", {}).items()
+        if f.get("detection_rate_all_frames") is not None
+    ]
+    if rates:
+        lines.append(
+            "  (det over every frame, also with the load still on the ground, as the tracker's "
+            f"log counts: {', '.join(rates)})"
+        )
+    return "\n".join(lines)
+
+
+def describe_outputs(report: Mapping[str, Any], command: str = "loadcam") -> str:
+    """Where the plots and logs are, what each plot shows and how to look again."""
+    out = Path(str(report.get("out_dir", ".")))
+    lines: list[str] = []
+    plots = report.get("plots") or []
+    if plots:
+        lines.append("plots:")
+        for p in plots:
+            name = Path(p).name
+            if name.endswith("_top.png"):
+                what = (
+                    "reference (dashed), vehicle (blue) and load (red) paths: a top view, or "
+                    "for a step (a move north only) the side view, north against height"
+                )
+            elif name.endswith("_swing.png"):
+                what = (
+                    f"top: the swing about east against time, the ±{SETTLED_DEG:g}° band is "
+                    "'settled'; bottom: the vehicle's north position"
+                )
+            else:
+                what = ""
+            lines.append(f"  {p}" + (f": {what}" if what else ""))
+    elif report.get("plots_skipped"):
+        lines.append(f"plots skipped: {report['plots_skipped']}")
+    runs = [n for n in report.get("scenarios", {}) if (out / n).is_dir()]
+    if runs:
+        lines.append(
+            "logs: "
+            + ", ".join(f"{out / n}/" for n in runs)
+            + " (config, track.log and control.log, truth.csv, track.csv, blackbox/)"
+        )
+        first = out / runs[0]
+        boxes = sorted((first / "blackbox").glob("control-*.csv"))
+        box = str(boxes[0]) if boxes else f"{first}/blackbox/control-*.csv"
+        lines.append(
+            "look again: the controller's black box, mode by mode, and its plot (position, "
+            f"setpoint, swing, RC): {command} replay {box} --plot {first}/replay.png"
+        )
+        lines.append(
+            f"  the report from the logs: {command} sim --recompute --out {out} "
+            f"--scenario {','.join(runs)}"
+        )
+    lines.append("  more: loadcam/sim/README.md (the simulator, the scenarios, every figure)")
+    return "\n".join(lines)
+
+
 def targets(report: Mapping[str, Any]) -> list[dict[str, Any]]:
     """The brief's targets checked against the measured figures (only those measurable)."""
     out: list[dict[str, Any]] = []
@@ -714,9 +789,19 @@ def _save(fig: Any, path: Path) -> Path:
     return plot.save(fig, path, dpi=90)
 
 
+def straight_north(tr: Mapping[str, np.ndarray], sel: np.ndarray) -> bool:
+    """Whether the reference moves along north only (a step): its top view would be a line."""
+    span_e = float(np.ptp(tr["ref_e"][sel])) if np.any(sel) else 0.0
+    span_n = float(np.ptp(tr["ref_n"][sel])) if np.any(sel) else 0.0
+    return span_e < 0.05 * max(span_n, 1e-9) or span_e < 0.01
+
+
 def plot_runs(runs: Mapping[str, Path], out_png_prefix: Path) -> list[Path]:
     """Top view (vehicle, load, reference; like thesis figs 7.33-7.36) and swing against
-    time (like fig 7.28) for one or more runs (label -> run folder). Returns the PNGs."""
+    time (like fig 7.28) for one or more runs (label -> run folder). Returns the PNGs.
+
+    A manoeuvre along north only (a step) has a top view that is one line: its ``_top.png``
+    is the side view instead (north against height), where the load's swing shows."""
     plt = _pyplot()
     logs = {
         label: (read_log(d / "truth.csv"), json.loads((d / "scenario.json").read_text()))
@@ -727,12 +812,30 @@ def plot_runs(runs: Mapping[str, Path], out_png_prefix: Path) -> list[Path]:
     fig, axes = plt.subplots(1, len(logs), figsize=(5.5 * len(logs), 5), squeeze=False)
     for ax, (label, (tr, meta)) in zip(axes[0], logs.items()):
         sel = (tr["t_s"] >= meta["t_release_s"]) & (tr["t_s"] < meta.get("t_stop_s", np.inf))
-        ax.plot(tr["ref_e"][sel], tr["ref_n"][sel], "k--", lw=1, label="reference")
-        ax.plot(tr["qe"][sel], tr["qn"][sel], "b-", lw=1.2, label="vehicle")
-        ax.plot((tr["qe"] + tr["le"])[sel], (tr["qn"] + tr["ln"])[sel], "r-", lw=1.0, label="load")
-        ax.set_xlabel("east [m]")
-        ax.set_ylabel("north [m]")
-        ax.set_title(f"{label}: top view")
+        side = straight_north(tr, sel)
+        # (horizontal, vertical) of the reference, the vehicle and the load
+        if side:
+            pts = [
+                (tr["ref_n"], -tr["ref_d"]),
+                (tr["qn"], -tr["qd"]),
+                (tr["qn"] + tr["ln"], -(tr["qd"] + tr["ld"])),
+            ]
+            ax.set_xlabel("north [m]")
+            ax.set_ylabel("height [m]")
+            ax.set_title(f"{label}: side view (looking west)")
+        else:
+            pts = [
+                (tr["ref_e"], tr["ref_n"]),
+                (tr["qe"], tr["qn"]),
+                (tr["qe"] + tr["le"], tr["qn"] + tr["ln"]),
+            ]
+            ax.set_xlabel("east [m]")
+            ax.set_ylabel("north [m]")
+            ax.set_title(f"{label}: top view")
+        for (x, y), style, lw, name in zip(
+            pts, ("k--", "b-", "r-"), (1.0, 1.2, 1.0), ("reference", "vehicle", "load")
+        ):
+            ax.plot(x[sel], y[sel], style, lw=lw, label=name)
         ax.set_aspect("equal", adjustable="datalim")
         ax.grid(True, alpha=0.3)
         ax.legend(loc="best", fontsize=8)
@@ -744,7 +847,9 @@ def plot_runs(runs: Mapping[str, Path], out_png_prefix: Path) -> list[Path]:
         sel = (tr["t_s"] >= meta["t_release_s"]) & (tr["t_s"] < meta.get("t_stop_s", np.inf))
         axes[0].plot(t[sel], np.degrees(tr["swing_e_rad"][sel]), lw=1.2, label=f"{label}")
         axes[1].plot(t[sel], tr["qn"][sel], lw=1.2, label=f"{label} vehicle north")
-    axes[0].axhline(SETTLED_DEG, color="grey", lw=0.6, ls=":")
+    axes[0].axhline(
+        SETTLED_DEG, color="grey", lw=0.6, ls=":", label=f"±{SETTLED_DEG:g}°: settled (settle)"
+    )
     axes[0].axhline(-SETTLED_DEG, color="grey", lw=0.6, ls=":")
     axes[0].set_ylabel("swing about east [deg]\n(load north of vehicle +)")
     axes[1].set_ylabel("north [m]")

@@ -55,6 +55,17 @@ class SimError(RuntimeError):
     """The run cannot go on; the message is one line saying why (and where to look)."""
 
 
+def port_free(port: int, host: str = "127.0.0.1") -> bool:
+    """Whether a TCP listener could bind ``host:port`` now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind((host, port))
+        except OSError:
+            return False
+        return True
+
+
 def free_port() -> int:
     """A TCP port on 127.0.0.1 that was free a moment ago."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
@@ -204,17 +215,19 @@ def run_scenario(
     should_stop: Callable[[], bool] | None = None,
     announce: Callable[[str], None] | None = None,
     fc_spec: str = "sim",
+    bus_port: int | None = None,
 ) -> dict[str, Any]:
     """Run ``scenario`` end to end (module docstring); returns its figures. ``fc_spec``
     ``sim`` flies loadcam's simulated FC (angle-mode model); ``betaflight-sitl[:PATH]``
-    the real firmware (:mod:`loadcam.sim.sitl`)."""
+    the real firmware (:mod:`loadcam.sim.sitl`). ``bus_port``: the simulator's Zenoh
+    listener (default: a free port), so one monitor follows runs."""
     from loadcam.bus.session import Bus, open_session
     from loadcam.msp.simfc import SimFlightController
     from loadcam.sim.camera import RenderProcess
 
     out_dir.mkdir(parents=True, exist_ok=True)
     status = status or StatusLine()
-    zenoh_port = free_port()
+    zenoh_port = bus_port or free_port()
     vid = cfg.vehicle.id
     endpoint = f"tcp/127.0.0.1:{zenoh_port}"
     opened = contextlib.ExitStack()  # closed in reverse order, whatever happens
@@ -353,10 +366,17 @@ def run_scenario(
             time.sleep(0.02)
 
     if announce is not None:
-        announce(
-            f"bus {endpoint} (vehicle {vid}), FC {ccfg.fc.url}, logs in {out_dir}; watch from "
-            f"another terminal with: loadcam monitor --vehicle {vid} --connect {endpoint}"
+        from loadcam.cli import command_prefix
+
+        watch = (
+            ""
+            if bus_port
+            else (
+                f"; watch from another terminal with: {command_prefix()} monitor --vehicle {vid} "
+                f"--connect {endpoint}"
+            )
         )
+        announce(f"bus {endpoint} (vehicle {vid}), FC {ccfg.fc.url}, logs in {out_dir}{watch}")
     try:
         world.start()
         meta["t_started_ns"] = now_ns()

@@ -128,7 +128,7 @@ def _clear_recording(out: Path) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from loadcam.cli import CliError
+    from loadcam.errors import CliError
 
     if args.max_frames is not None and args.max_frames <= 0:
         raise CliError(f"--max-frames must be > 0, got {args.max_frames}")

@@ -35,7 +35,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"benchmarks to run (default: all): {', '.join(BENCHMARKS)}",
     )
     parser.add_argument("--quick", action="store_true", help="fewer repetitions (a smoke run)")
-    parser.add_argument("--json", metavar="PATH", help="also write all figures to PATH as JSON")
+    parser.add_argument(
+        "--report-json", metavar="PATH", help="also write all figures to PATH as JSON"
+    )
+    # `--json PATH` of earlier releases (elsewhere --json means JSON on stdout): hidden alias.
+    parser.add_argument("--json", dest="report_json", metavar="PATH", help=argparse.SUPPRESS)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -51,7 +55,12 @@ def run(args: argparse.Namespace) -> int:
         print(f"== bench {name}: {BENCHMARKS[name]}", flush=True)
         module = importlib.import_module(f"loadcam.benchmarks.{name}")
         results[name] = module.run(quick=args.quick)
-    if args.json:
-        Path(args.json).write_text(json.dumps(results, indent=2) + "\n")
-        print(f"wrote {args.json}")
+    if args.report_json:
+        path = Path(args.report_json)
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(json.dumps(results, indent=2) + "\n", encoding="utf-8")
+        except OSError as exc:
+            raise CliError(f"cannot write --report-json {path}: {exc.strerror or exc}") from exc
+        print(f"wrote {path}")
     return 0

@@ -1,7 +1,7 @@
 """``loadcam doctor``: check a vehicle before it flies, one line per check.
 
     loadcam doctor --config /etc/loadcam/vehicle.yaml --fc serial:///dev/loadcam-fc?baud=115200 \\
-        --camera camera:/dev/loadcam-camera
+        --source camera:/dev/loadcam-camera
 
 Checks, in order: the config (loads, keys valid), the camera calibration (a pinhole model
 with a real calibration whose principal point fits the image size), the camera (opens, a
@@ -235,7 +235,7 @@ def check_camera(spec: str | None, cfg: Config, timeout_s: float = 5.0) -> list[
     if spec is None:
         return [
             _warn(
-                "camera", "not checked", "give --camera camera:/dev/loadcam-camera (or frames:DIR)"
+                "camera", "not checked", "give --source camera:/dev/loadcam-camera (or frames:DIR)"
             )
         ]
     frame, why = _first_frame(spec, cfg, timeout_s)
@@ -653,7 +653,7 @@ def run_checks(args: argparse.Namespace, emit: Callable[[Check], None]) -> list[
     if cfg is None:
         return checks
     add(check_calibration(cfg.camera))
-    add(check_camera(args.camera, cfg, args.timeout * 5))
+    add(check_camera(args.source, cfg, args.timeout * 5))
     url = args.fc or cfg.fc.url
     add(check_fc(url, cfg, args.timeout))
     add(check_bus(cfg))
@@ -668,8 +668,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--fc", metavar="URL", help="flight-controller link (default: the config's fc.url)"
     )
     parser.add_argument(
-        "--camera", metavar="SPEC", help="frame source to check: camera:N, frames:DIR, ..."
+        "--source", metavar="SRC", help="frame source to check: camera:N, frames:DIR, ..."
     )
+    # The spelling of earlier releases, kept (hidden) for one release.
+    parser.add_argument("--camera", dest="source", help=argparse.SUPPRESS)
     parser.add_argument(
         "--json", action="store_true", help="print one JSON object instead of lines"
     )

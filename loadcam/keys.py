@@ -24,6 +24,7 @@ import secrets
 import shutil
 import subprocess
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
 from loadcam.bus import security
@@ -116,9 +117,11 @@ def generate(
     ground_connect: str | None = None,
     local_listen: str = "tcp/127.0.0.1:7447",
     ground_dir: str | None = None,
+    say: Callable[[str], None] | None = None,
 ) -> KeySet:
     """Write a CA, the drone's and the ground's certificates, the password dictionary and
-    the two Zenoh configs into ``out``; returns their paths."""
+    the two Zenoh configs into ``out``; returns their paths. ``say`` hears one progress
+    line once the inputs are checked (nothing is said about work that is refused)."""
     if not VEHICLE_ID_RE.match(vehicle_id):
         raise KeysError(f"--vehicle must match [a-z0-9_-]+, got {vehicle_id!r}")
     openssl = openssl_path()
@@ -126,6 +129,8 @@ def generate(
     existing = [f for f in FILES if (out / f).exists()]
     if existing and not force:
         raise KeysError(f"{out} already holds {', '.join(existing)} (use --force to replace)")
+    if say is not None:
+        say(f"keys: generating a CA and certificates for vehicle {vehicle_id} with openssl ...")
     ks = KeySet(out, vehicle_id)
     hosts = list(hosts or [])
     with tempfile.TemporaryDirectory(prefix="loadcam-keys-") as tmp:
@@ -227,10 +232,6 @@ def run(args: argparse.Namespace) -> int:
     if not 1 <= args.days <= 36500:
         raise CliError(f"--days must be in 1..36500, got {args.days}")
     out = Path(args.out)
-    print(
-        f"keys: generating a CA and certificates for vehicle {args.vehicle} with openssl ...",
-        flush=True,
-    )
     try:
         ks = generate(
             out,
@@ -240,6 +241,7 @@ def run(args: argparse.Namespace) -> int:
             force=args.force,
             drone_listen=args.listen,
             ground_dir=args.ground_dir,
+            say=lambda line: print(line, flush=True),
         )
     except KeysError as exc:
         raise CliError(str(exc)) from exc

@@ -153,6 +153,17 @@ CASES: list[Case] = [
         files={"g.yaml": "bus: {zenoh_config: /nonexistent/zenoh-ground.json5}\n"},
         stdout=True,
     ),
+    # Zenoh's own errors: one line, no Rust source paths
+    Case(
+        "monitor-zenoh-config-not-json5", ["monitor", "--config", "{tmp}/g.yaml"], 2,
+        "z.json5' is not valid: line 1, column 1: expected",
+        files={"z.json5": "{bad json5", "g.yaml": "bus: {zenoh_config: z.json5}\n"},
+        one_line=True,
+    ),
+    Case(
+        "monitor-listen-not-here", ["monitor", "--listen", "tcp/192.0.2.1:7", "--duration", "1"],
+        2, "Cannot assign requested address", one_line=True,
+    ),
     Case("track-wait-negative", ["track", "--source", "sim", "--wait", "-1"], 2,
          "--wait must be >= 0", one_line=True),
     Case("monitor-wait-negative", ["monitor", "--wait", "-1"], 2, "--wait must be >= 0",
@@ -192,6 +203,7 @@ def test_bad_input_gives_one_line_and_no_traceback(case: Case, tmp_path: Path) -
         stdin=subprocess.DEVNULL,
     )
     assert "Traceback" not in out.stderr + out.stdout, out.stderr
+    assert ".rs:" not in out.stderr, "a Rust source path reached the user"
     assert out.returncode == case.rc, out.stderr
     if case.stdout:
         fails = [x for x in out.stdout.splitlines() if x.startswith("FAIL")]
@@ -288,3 +300,26 @@ def test_config_numbers_and_duplicates(tmp_path: Path) -> None:
     bom = tmp_path / "bom.yaml"
     bom.write_bytes(b"\xef\xbb\xbfvehicle: {id: quad2}\n")
     assert load_config(bom).vehicle.id == "quad2"
+
+
+@pytest.mark.parametrize(
+    "old, new, dest, value",
+    [
+        (["record", "--source", "sim", "--out", "o", "--frames", "5"], ["--max-frames", "5"], "max_frames", 5),
+        (["record", "--source", "sim", "--out", "o", "--jpeg-quality", "70"], ["--quality", "70"], "quality", 70),
+        (["doctor", "--camera", "camera:0"], ["--source", "camera:0"], "source", "camera:0"),
+        (["bench", "--json", "b.json"], ["--report-json", "b.json"], "report_json", "b.json"),
+    ],
+)  # fmt: skip
+def test_old_spellings_still_parse_but_are_not_advertised(
+    old: list[str], new: list[str], dest: str, value: object
+) -> None:
+    """One flag vocabulary (README's command table); the old spellings stay, hidden from
+    --help, for one release."""
+    from loadcam.cli import build_parser
+
+    parser = build_parser(old[0])
+    assert getattr(parser.parse_args(old), dest) == value
+    assert getattr(parser.parse_args([*old[: -len(new)], *new]), dest) == value
+    sub = parser._subparsers._group_actions[0].choices[old[0]]  # type: ignore[union-attr]
+    assert old[-2] not in sub.format_help() and new[0] in sub.format_help()

@@ -171,9 +171,22 @@ def _apply(
         raise BusError(f"cannot build the Zenoh config: {_first_line(exc)}") from exc
 
 
+_RUST_AT_RE = re.compile(r"\s+at\s+\S+\.rs:\d+\.?")
+_PEST_WHERE_RE = re.compile(r"^\s*-->\s*(\d+):(\d+)")
+
+
 def _first_line(exc: BaseException) -> str:
-    text = str(exc).strip().splitlines()
-    return text[0] if text else type(exc).__name__
+    """Zenoh's error as one line for a user: without the Rust source paths it ends in and,
+    for a JSON5 syntax error (several lines, the position first), as "line L, column C: what"."""
+    text = _RUST_AT_RE.sub("", str(exc)).strip()
+    lines = [x for x in text.splitlines() if x.strip()]
+    if not lines:
+        return type(exc).__name__
+    where = _PEST_WHERE_RE.match(lines[0])
+    if where:
+        what = next((x.strip(" =") for x in lines if x.strip().startswith("=")), "syntax error")
+        return f"line {where.group(1)}, column {where.group(2)}: {what}"
+    return lines[0]
 
 
 def open_session(

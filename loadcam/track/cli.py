@@ -68,6 +68,8 @@ class JsonlSink:
 
     def __init__(self, target: str) -> None:
         self._own = target != "-"
+        if self._own:
+            Path(target).parent.mkdir(parents=True, exist_ok=True)  # as every output path
         # Closed in close(): the sink lives as long as the run.
         self._out: IO[bytes] = Path(target).open("wb") if self._own else sys.stdout.buffer  # noqa: SIM115
         self.lines = 0

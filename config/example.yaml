@@ -5,15 +5,16 @@ vehicle:
   id: quad1                      # used in every Zenoh key: loadcam/quad1/...
 
 camera:
-  # From `loadcam calibrate --images DIR --board 9x6 --square-m 0.025 --config THIS --out THIS`
+  # From `loadcam calibrate --images DIR --board 9x6 --square-m 0.025 --out THIS` (it sets
+  # model, image_size, camera_matrix and dist_coeffs here and keeps the rest of the file)
   # (these values are the simulated camera's, calib/sim_camera.yaml: replace with yours).
   model: pinhole
   image_size: [640, 480]
   camera_matrix:
-  - [521.2634, 0.0, 323.135]
-  - [0.0, 519.6633, 236.4445]
+  - [521.1442, 0.0, 323.0985]
+  - [0.0, 519.5197, 236.491]
   - [0.0, 0.0, 1.0]
-  dist_coeffs: [-0.212159, 0.100783, 0.000755, -0.000898, -0.029644]
+  dist_coeffs: [-0.210677, 0.09255, 0.000718, -0.000946, -0.017254]
   rotation_about_axis_deg: 0     # image top towards the nose
   fps: 30
   fourcc: MJPG

@@ -28,7 +28,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "fc-info": ("loadcam.msp.cli", "query a flight controller over MSP"),
     "monitor": ("loadcam.bus.monitor", "watch vehicles on the bus from a ground laptop"),
     "tune": ("loadcam.bus.tune", "propose and apply HSV detection thresholds"),
-    "calibrate": ("loadcam.geometry.calibrate", "calibrate a camera from chessboard images"),
+    "calibrate": ("loadcam.calibrate", "calibrate a camera from chessboard images"),
     "record": ("loadcam.capture.record", "record frames from a source into a recording folder"),
     "render": ("loadcam.render.cli", "render synthetic scenes or recordings with ground truth"),
     "sim": ("loadcam.sim.cli", "fly the simulated drone with the real tracker and controller"),

@@ -230,6 +230,13 @@ class DetectConfig:
                 raise ConfigError(
                     f"detect.{name} must be three ints in 0..179/0..255/0..255, got {v!r}"
                 )
+        for i, name in ((1, "saturation"), (2, "value")):
+            if self.hsv_lo[i] > self.hsv_hi[i]:
+                raise ConfigError(
+                    f"detect.hsv_lo {name} ({self.hsv_lo[i]}) is above hsv_hi's "
+                    f"({self.hsv_hi[i]}): nothing would be detected (only hue wraps round), "
+                    f"got {self.hsv_lo!r}..{self.hsv_hi!r}"
+                )
         if self.max_area_px and self.max_area_px < self.min_area_px:
             raise ConfigError(
                 f"detect.max_area_px must be 0 or >= min_area_px ({self.min_area_px}), "

@@ -221,7 +221,7 @@ def test_bad_input_exits_2(args, needle):
 def test_online_no_tracker_is_a_clear_failure():
     out = tune("--vehicle", "t9", "--connect", f"tcp/127.0.0.1:{free_port()}", "--listen", "none",
                "--hsv-lo", "0,0,0", "--hsv-hi", "179,255,70", "--timeout", "1")  # fmt: skip
-    assert out.returncode == 2 and "tracker did not answer" in out.stderr
+    assert out.returncode == 1 and "tracker did not answer" in out.stderr  # a peer, not input
 
 
 @pytest.mark.slow

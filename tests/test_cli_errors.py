@@ -164,6 +164,29 @@ CASES: list[Case] = [
         "monitor-listen-not-here", ["monitor", "--listen", "tcp/192.0.2.1:7", "--duration", "1"],
         2, "Cannot assign requested address", one_line=True,
     ),
+    # tune: never send the config's thresholds by accident; S/V bounds the wrong way round
+    Case(
+        "tune-online-without-thresholds",
+        ["tune", "--vehicle", "t1", "--connect", "tcp/127.0.0.1:{port}", "--listen", "none"], 2,
+        "online tuning needs the thresholds to send: --hsv-lo/--hsv-hi", one_line=True,
+    ),
+    Case(
+        "tune-online-nothing-there",
+        ["tune", "--vehicle", "t1", "--connect", "tcp/127.0.0.1:{port}", "--listen", "none",
+         "--hsv-lo", "0,0,0", "--hsv-hi", "179,255,60", "--timeout", "1"], 1,
+        "tracker did not answer",
+    ),
+    Case(
+        "tune-value-bounds-inverted",
+        ["tune", "--source", "sim", "--hsv-lo", "0,0,200", "--hsv-hi", "179,255,60"],
+        2, "detect.hsv_lo value (200) is above hsv_hi's (60)", one_line=True,
+    ),
+    Case(
+        "config-saturation-bounds-inverted",
+        ["track", "--source", "sim", "--no-bus", "--config", "{tmp}/s.yaml"], 2,
+        "detect.hsv_lo saturation (90) is above hsv_hi's (40)",
+        files={"s.yaml": "detect: {hsv_lo: [0, 90, 0], hsv_hi: [179, 40, 255]}\n"}, one_line=True,
+    ),
     Case("track-wait-negative", ["track", "--source", "sim", "--wait", "-1"], 2,
          "--wait must be >= 0", one_line=True),
     Case("monitor-wait-negative", ["monitor", "--wait", "-1"], 2, "--wait must be >= 0",
@@ -323,3 +346,19 @@ def test_old_spellings_still_parse_but_are_not_advertised(
     assert getattr(parser.parse_args([*old[: -len(new)], *new]), dest) == value
     sub = parser._subparsers._group_actions[0].choices[old[0]]  # type: ignore[union-attr]
     assert old[-2] not in sub.format_help() and new[0] in sub.format_help()
+
+
+def test_tune_save_creates_a_new_file(tmp_path: Path) -> None:
+    """``tune --save NEW.yaml``: a new vehicle file holding just the detect section."""
+    from loadcam.bus.tune import save_hsv
+    from loadcam.config import load_config
+
+    path = tmp_path / "new" / "drone.yaml"
+    save_hsv(path, [5, 80, 60], [25, 255, 255])
+    assert load_config(path).detect.hsv_lo == [5, 80, 60]
+    assert load_config(path).detect.hsv_hi == [25, 255, 255]
+    assert path.read_text().splitlines() == [
+        "detect:",
+        "  hsv_lo: [5, 80, 60]",
+        "  hsv_hi: [25, 255, 255]",
+    ]

@@ -31,18 +31,14 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
-import re
 import sys
-import tempfile
-from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import cv2
 
-from loadcam.config import Config, ConfigError, load_config, to_dict
+from loadcam.config import Config, ConfigError, DetectConfig, load_config
 from loadcam.detect.tuning import (
     HSV,
     contact_sheet,
@@ -55,95 +51,18 @@ from loadcam.detect.tuning import (
 )
 from loadcam.errors import CliError
 from loadcam.track.pipeline import Tracker
+from loadcam.yamledit import write_config_keys
 
 _IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
 
 # --------------------------------------------------------------------------- saving
 
 
-_LIST_LINE = re.compile(
-    r"^(?P<indent>[ \t]+)(?P<key>hsv_lo|hsv_hi)[ \t]*:[ \t]*(?P<value>[^#\n]*?)(?P<rest>[ \t]*(#.*)?)$"
-)
-
-
-_ITEM_LINE = re.compile(r"^([ \t]*)-[ \t]+[^#\s][^#\n]*(#.*)?\n?$")
-
-
 def save_hsv(path: Path, hsv_lo: HSV, hsv_hi: HSV) -> None:
     """Write ``detect.hsv_lo``/``hsv_hi`` into a vehicle YAML by editing only those lines
-    (a block list becomes one flow line; missing keys are added to the ``detect`` section);
-    verified by re-parsing before it replaces the file. Raises ConfigError with the reason."""
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError(f"cannot read {path}: {exc.strerror or exc}") from exc
-    before = load_config(path)
-    values = {"hsv_lo": hsv_lo, "hsv_hi": hsv_hi}
-    lines = text.splitlines(keepends=True)
-    start = next((i for i, ln in enumerate(lines) if re.match(r"^detect[ \t]*:", ln)), None)
-    if start is not None and lines[start].split(":", 1)[1].split("#", 1)[0].strip():
-        raise ConfigError(
-            f"{path}: the detect section is written inline; edit hsv_lo/hsv_hi by hand"
-        )
-    if start is None:
-        if lines and not lines[-1].endswith("\n"):
-            lines[-1] += "\n"
-        lines += ["detect:\n"] + [f"  {k}: {_flow(v)}\n" for k, v in values.items()]
-    else:
-        end = next(
-            (i for i in range(start + 1, len(lines)) if re.match(r"^[^\s#]", lines[i])), len(lines)
-        )
-        indent = "  "
-        for i in range(start + 1, end):
-            m = re.match(r"^([ \t]+)\S", lines[i])
-            if m and not lines[i].lstrip().startswith("#"):
-                indent = m.group(1)
-                break
-        todo = dict(values)
-        i = start + 1
-        while i < end:
-            m = _LIST_LINE.match(lines[i].rstrip("\n"))
-            if not m or m.group("indent") != indent or m.group("key") not in todo:
-                i += 1
-                continue
-            key = m.group("key")
-            items = 0
-            if not m.group("value").strip():
-                # A block list ("hsv_lo:" then "- 0" lines) becomes one flow line.
-                while i + 1 + items < end:
-                    item = _ITEM_LINE.match(lines[i + 1 + items])
-                    if item is None or len(item.group(1)) < len(indent):
-                        break
-                    items += 1
-                if items == 0:
-                    raise ConfigError(f"{path}:{i + 1}: {key} has no value; edit it by hand")
-            newline = "\n" if lines[i + items].endswith("\n") else ""
-            rest = m.group("rest")
-            if rest.startswith("#"):  # "hsv_hi:  # note": the spaces went with the colon
-                rest = "  " + rest
-            flow = f"{indent}{key}: {_flow(todo.pop(key))}{rest}{newline}"
-            lines[i : i + 1 + items] = [flow]
-            end -= items
-            i += 1
-        insert = [f"{indent}{k}: {_flow(v)}\n" for k, v in todo.items()]
-        lines[start + 1 : start + 1] = insert
-    new_text = "".join(lines)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=str(path.parent))
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(new_text)
-        after = load_config(tmp)
-        expected = replace(before, detect=replace(before.detect, hsv_lo=hsv_lo, hsv_hi=hsv_hi))
-        if to_dict(after) != to_dict(expected):
-            raise ConfigError(f"{path}: the edited file does not parse back to the same config")
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-
-
-def _flow(v: Sequence[int]) -> str:
-    return "[" + ", ".join(str(int(x)) for x in v) + "]"
+    (:mod:`loadcam.yamledit`: comments and other keys kept; a new file holds just the
+    detect section); verified by re-parsing. Raises ConfigError with the reason."""
+    write_config_keys(path, "detect", {"hsv_lo": list(hsv_lo), "hsv_hi": list(hsv_hi)})
 
 
 # --------------------------------------------------------------------------- online
@@ -346,6 +265,17 @@ def run(args: argparse.Namespace) -> int:
         raise CliError("give --source (offline) or --vehicle ID --connect ENDPOINT (online)")
     if (args.roi is not None or args.pixel is not None) and args.source is None:
         raise CliError("--roi/--pixel need --source")
+    if args.hsv_lo is not None:  # checked before any frame is read
+        try:
+            DetectConfig(hsv_lo=list(args.hsv_lo), hsv_hi=list(args.hsv_hi))
+        except ConfigError as exc:
+            raise CliError(str(exc)) from exc
+    if online and args.hsv_lo is None and args.roi is None and args.pixel is None:
+        # Sending the config's thresholds would silently revert what was just set live.
+        raise CliError(
+            "online tuning needs the thresholds to send: --hsv-lo/--hsv-hi, or --source with "
+            "--roi/--pixel to propose them (the config's values are not sent by default)"
+        )
     base = load_config(args.config) if args.config else None
     frames: list[Any] = []
     cfg = base or Config()
@@ -439,6 +369,9 @@ def run(args: argparse.Namespace) -> int:
             reply, status = apply_online(
                 bus, vid, list(hsv_lo), list(hsv_hi), timeout_s=args.timeout, watch_s=args.watch
             )
+        except CliError as exc:  # no tracker there, or it refused: not bad input
+            print(f"loadcam tune: {exc}", file=sys.stderr)
+            return 1
         finally:
             bus.close()
         print(f"tune: {vid} acknowledged hsv_lo {reply['hsv_lo']} hsv_hi {reply['hsv_hi']}")

@@ -1,4 +1,5 @@
-"""``loadcam calibrate``: pinhole intrinsics and distortion from chessboard images.
+"""Pinhole intrinsics and distortion from chessboard images (the maths of ``loadcam
+calibrate``; the command, its flags and the YAML it writes are in :mod:`loadcam.calibrate`).
 
 Image frame: pixel ``(u, v)``, u right, v down, origin at the centre of the top-left pixel
 (OpenCV's convention, docs/design.md §2). The board frame is the chessboard plane: x along the
@@ -14,9 +15,7 @@ vehicle config (docs/design.md §5): ``model: pinhole``, ``image_size``, ``camer
 
 from __future__ import annotations
 
-import argparse
 import re
-import sys
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,10 +23,8 @@ from typing import Any
 
 import cv2
 import numpy as np
-import yaml
 
-from loadcam.config import Config, load_config, replace_section, to_dict
-from loadcam.errors import CliError
+from loadcam.config import Config, replace_section
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 MIN_IMAGES_DEFAULT = 5
@@ -202,117 +199,3 @@ def read_images(paths: Sequence[Path]) -> Iterable[tuple[str, np.ndarray | None]
 def config_with_camera(base: Config, calib: Calibration) -> Config:
     """``base`` with its camera section replaced by the calibration (validated)."""
     return replace_section(base, "camera", calib.camera_section())
-
-
-# --------------------------------------------------------------------------- CLI
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--images", required=True, metavar="DIR", help="folder of chessboard images"
-    )
-    parser.add_argument(
-        "--board", required=True, metavar="COLSxROWS", help="inner corners of the board, e.g. 9x6"
-    )
-    parser.add_argument("--square-m", required=True, type=float, metavar="S", help="square side, m")
-    parser.add_argument(
-        "--out",
-        metavar="FILE",
-        help="write the YAML here (default: print it); with --config the whole config, "
-        "else only the camera section",
-    )
-    parser.add_argument(
-        "--config",
-        metavar="FILE",
-        help="vehicle config whose camera section is replaced (other keys kept)",
-    )
-    parser.add_argument(
-        "--every",
-        type=int,
-        default=1,
-        metavar="N",
-        help="use every Nth image (e.g. of a `loadcam record` run while the board moves)",
-    )
-    parser.add_argument(
-        "--min-images",
-        type=int,
-        default=MIN_IMAGES_DEFAULT,
-        metavar="N",
-        help=f"fewest usable images (default {MIN_IMAGES_DEFAULT})",
-    )
-
-
-def run(args: argparse.Namespace) -> int:
-
-    folder = Path(args.images)
-    if not folder.is_dir():
-        raise CliError(f"--images {folder} is not a folder")
-    try:
-        cols, rows = parse_board(args.board)
-        board = Board(cols, rows, float(args.square_m))
-    except CalibrationError as exc:
-        raise CliError(str(exc)) from exc
-    if args.min_images < 3:
-        raise CliError(f"--min-images must be >= 3, got {args.min_images}")
-    base = load_config(args.config) if args.config else None
-    if args.every < 1:
-        raise CliError(f"--every must be >= 1, got {args.every}")
-    paths = image_files(folder)[:: args.every]
-    if not paths:
-        raise CliError(f"no image files ({', '.join(IMAGE_SUFFIXES)}) in {folder}")
-
-    # Progress and the report go to stderr when the YAML goes to stdout.
-    log = sys.stderr if args.out is None else sys.stdout
-    print(
-        f"calibrate: {len(paths)} images, board {cols}x{rows} inner corners, {board.square_m} m",
-        file=log,
-    )
-    done = [0]
-
-    def progress(r: ImageResult) -> None:
-        done[0] += 1
-        status = "board found" if r.found else f"SKIPPED: {r.reason}"
-        print(f"  [{done[0]}/{len(paths)}] {r.name}: {status}", file=log, flush=True)
-
-    try:
-        calib = calibrate_images(
-            read_images(paths), board, min_images=args.min_images, progress=progress
-        )
-    except CalibrationError as exc:
-        raise CliError(str(exc)) from exc
-
-    k = calib.camera_matrix
-    print(
-        f"RMS reprojection error {calib.rms_px:.3f} px over {calib.used} images; "
-        f"fx {k[0, 0]:.2f} fy {k[1, 1]:.2f} cx {k[0, 2]:.2f} cy {k[1, 2]:.2f}; "
-        f"dist {' '.join(f'{v:.5f}' for v in calib.dist_coeffs)}",
-        file=log,
-    )
-    for r in calib.images:
-        if r.found:
-            print(f"  {r.name}: {r.rms_px:.3f} px", file=log)
-        else:
-            print(f"  {r.name}: skipped ({r.reason})", file=log)
-    if base is not None and tuple(base.camera.image_size) != calib.image_size:
-        print(
-            f"WARNING: {args.config} had camera.image_size {base.camera.image_size}; "
-            f"the images are {calib.image_size[0]}x{calib.image_size[1]} (written)",
-            file=log,
-        )
-
-    if base is not None:
-        data: dict[str, Any] = to_dict(config_with_camera(base, calib))
-    else:
-        config_with_camera(Config(), calib)  # validates the section
-        data = {"camera": calib.camera_section()}
-    text = (
-        f"# loadcam calibrate --board {cols}x{rows} --square-m {board.square_m}: "
-        f"RMS {calib.rms_px:.3f} px over {calib.used} images of {folder.name}/\n"
-        + yaml.safe_dump(data, sort_keys=False, default_flow_style=None)
-    )
-    if args.out is None:
-        sys.stdout.write(text)
-    else:
-        Path(args.out).write_text(text, encoding="utf-8")
-        print(f"wrote {args.out}", file=log)
-    return 0

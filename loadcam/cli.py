@@ -27,6 +27,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "control": ("loadcam.control.cli", "run the swing-free controller against a flight controller"),
     "fc-info": ("loadcam.msp.cli", "query a flight controller over MSP"),
     "monitor": ("loadcam.bus.monitor", "watch vehicles on the bus from a ground laptop"),
+    "view": ("loadcam.view", "the live picture in a Rerun viewer: camera, swing, 3-D, modes"),
     "tune": ("loadcam.bus.tune", "propose and apply HSV detection thresholds"),
     "calibrate": ("loadcam.calibrate", "calibrate a camera from chessboard images"),
     "record": ("loadcam.capture.record", "record frames from a source into a recording folder"),

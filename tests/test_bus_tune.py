@@ -145,7 +145,7 @@ def test_save_adds_missing_keys_and_sections(tmp_path):
     "text, needle",
     [
         ("detect:\n  hsv_lo:\n  min_area_px: 4\n", "hsv_lo"),
-        ("detect: {hsv_lo: [0, 0, 0]}\n", "inline"),
+        # an inline section is now written out as a block (tests/test_config_edit.py)
         ("detect:\n  hsv_lo: [0, 0]\n", "hsv_lo"),  # the file itself is invalid
     ],
 )
@@ -333,3 +333,15 @@ def test_whole_range_proposal_prints_its_margin() -> None:
         return float(ln.split("detected", 2)[2].split("(")[1].split("%")[0])
 
     assert rate("tune: with them:") >= rate("tune: detected in")
+
+
+def test_save_writes_an_inline_section_out_as_a_block(tmp_path):
+    p = tmp_path / "v.yaml"
+    p.write_text("detect: {hsv_lo: [0, 0, 0], min_area_px: 4}  # mine\n")
+    save_hsv(p, [1, 2, 3], [170, 255, 90])
+    assert p.read_text().splitlines() == [
+        "detect:  # mine",
+        "  hsv_hi: [170, 255, 90]",
+        "  hsv_lo: [1, 2, 3]",
+        "  min_area_px: 4",
+    ]

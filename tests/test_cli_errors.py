@@ -58,6 +58,7 @@ CONFIG_COMMANDS: dict[str, list[str]] = {
     "demo": ["--out", "{tmp}/demo"],
     "doctor": [],
     "gateway": [],
+    "view": ["--replay", "{tmp}", "--save", "{tmp}/v.rrd"],
 }
 
 BAD_CONFIGS: list[tuple[str, dict[str, bytes | str], str, str]] = [
@@ -187,6 +188,23 @@ CASES: list[Case] = [
         "detect.hsv_lo saturation (90) is above hsv_hi's (40)",
         files={"s.yaml": "detect: {hsv_lo: [0, 90, 0], hsv_hi: [179, 40, 255]}\n"}, one_line=True,
     ),
+    # view (Rerun): a wrong file, nothing listening, a recording name it would not write
+    Case(
+        "view-replay-jpeg", ["view", "--replay", "{tmp}/a.jpg", "--save", "{tmp}/v.rrd"], 2,
+        "is not a `loadcam monitor --record` recording (line 1: not UTF-8 text); nor a black-box",
+        files={"a.jpg": JPEG}, one_line=True,
+    ),
+    Case(
+        "view-replay-empty-folder", ["view", "--replay", "{tmp}/d", "--save", "{tmp}/v.rrd"], 2,
+        "no monitor-*.jsonl recording in the folder", files={"d/x.txt": ""}, one_line=True,
+    ),
+    Case(
+        "view-nothing-listening",
+        ["view", "--connect", "tcp/127.0.0.1:{port}", "--listen", "none", "--wait", "2",
+         "--save", "{tmp}/v.rrd"], 1, "nothing answered at tcp/127.0.0.1:",
+    ),
+    Case("view-save-not-rrd", ["view", "--save", "{tmp}/v.png"], 2,
+         "a Rerun recording's name ends in .rrd", one_line=True),
     Case("track-wait-negative", ["track", "--source", "sim", "--wait", "-1"], 2,
          "--wait must be >= 0", one_line=True),
     Case("monitor-wait-negative", ["monitor", "--wait", "-1"], 2, "--wait must be >= 0",

@@ -10,10 +10,8 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import json
 import platform
 import sys
-from pathlib import Path
 
 from loadcam.errors import CliError
 
@@ -56,11 +54,7 @@ def run(args: argparse.Namespace) -> int:
         module = importlib.import_module(f"loadcam.benchmarks.{name}")
         results[name] = module.run(quick=args.quick)
     if args.report_json:
-        path = Path(args.report_json)
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            path.write_text(json.dumps(results, indent=2) + "\n", encoding="utf-8")
-        except OSError as exc:
-            raise CliError(f"cannot write --report-json {path}: {exc.strerror or exc}") from exc
-        print(f"wrote {path}")
+        from loadcam.cli import write_report_json
+
+        write_report_json(args.report_json, results)
     return 0

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import json
 import os
 import select
 import shutil
@@ -96,6 +97,18 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 141
         print(f"loadcam {args.command}: the other end closed the connection", file=sys.stderr)
         return 1
+
+
+def write_report_json(path: str | Path, data: object) -> None:
+    """``--report-json PATH``: the report as indented JSON (parent folders made), then a
+    "wrote PATH" line; an unwritable path is a :class:`CliError`."""
+    p = Path(path)
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
+    except OSError as exc:
+        raise CliError(f"cannot write --report-json {p}: {exc.strerror or exc}") from exc
+    print(f"wrote {p}")
 
 
 def command_prefix() -> str:

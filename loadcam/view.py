@@ -329,7 +329,7 @@ def replay_blackbox(sink: RerunSink, paths: Iterable[Path], vid: str) -> int:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from loadcam.bus.monitor import DEFAULT_WAIT_S
+    from loadcam.bus.monitor import add_wait_argument
     from loadcam.bus.session import add_bus_arguments
 
     parser.add_argument("--config", metavar="FILE", help="config with the bus section (ground)")
@@ -345,14 +345,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--mask", action="store_true", help="also show the HSV mask of each preview"
     )
     parser.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
-    parser.add_argument(
-        "--wait",
-        type=float,
-        default=DEFAULT_WAIT_S,
-        metavar="S",
-        help="with --connect: give up (exit 1) when no Zenoh peer or router answers within "
-        f"S seconds (default {DEFAULT_WAIT_S:g}; 0 = keep trying for ever)",
-    )
+    add_wait_argument(parser)
     add_bus_arguments(parser)
 
 

@@ -267,6 +267,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--record", metavar="DIR", help="record every message as JSON lines")
     parser.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
     parser.add_argument("--replay", metavar="FILE", help="render the table from a recording")
+    add_wait_argument(parser)
+    add_bus_arguments(parser)
+
+
+def add_wait_argument(parser: argparse.ArgumentParser) -> None:
+    """``--wait S`` of the ground tools (monitor, view): how long a --connect may go unanswered."""
     parser.add_argument(
         "--wait",
         type=float,
@@ -275,7 +281,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="with --connect: give up (exit 1) when no Zenoh peer or router answers within "
         f"S seconds (default {DEFAULT_WAIT_S:g}; 0 = keep trying for ever)",
     )
-    add_bus_arguments(parser)
 
 
 def _iter_live(q: Any, end_ns: int | None) -> Iterable[Received | None]:

@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import signal
 import sys
 from collections.abc import Callable
@@ -242,17 +241,8 @@ def _sigterm(_signum: int, _frame: FrameType | None) -> None:
     raise KeyboardInterrupt
 
 
-def _write_json(path: Path, rep: dict[str, Any]) -> None:
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(rep, indent=2) + "\n", encoding="utf-8")
-    except OSError as exc:
-        raise CliError(f"cannot write --report-json {path}: {exc.strerror or exc}") from exc
-    print(f"wrote {path}")
-
-
 def run(args: argparse.Namespace) -> int:
-    from loadcam.cli import command_prefix
+    from loadcam.cli import command_prefix, write_report_json
     from loadcam.sim import report, runner
 
     if args.after_s is not None and args.after_s < 5.0:
@@ -297,7 +287,7 @@ def run(args: argparse.Namespace) -> int:
         print(report.format_legend(rep))
         print(report.describe_outputs(rep, command_prefix()))
         if args.report_json:
-            _write_json(Path(args.report_json), rep)
+            write_report_json(args.report_json, rep)
         return 0
     old = signal.signal(signal.SIGTERM, _sigterm)
     try:
@@ -322,5 +312,5 @@ def run(args: argparse.Namespace) -> int:
     print(report.format_legend(rep))
     print(report.describe_outputs(rep, command_prefix()))
     if args.report_json:
-        _write_json(Path(args.report_json), rep)
+        write_report_json(args.report_json, rep)
     return 0

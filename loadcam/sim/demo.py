@@ -14,7 +14,6 @@ where the plots are and what each shows, and the commands to look again.
 from __future__ import annotations
 
 import argparse
-import json
 import signal
 import sys
 from pathlib import Path
@@ -55,7 +54,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from loadcam.cli import command_prefix
+    from loadcam.cli import command_prefix, write_report_json
     from loadcam.config import load_config
     from loadcam.sim import report, runner
     from loadcam.sim.cli import _sigterm, run_many
@@ -107,11 +106,5 @@ def run(args: argparse.Namespace) -> int:
     print(report.format_legend(rep))
     print(report.describe_outputs(rep, cmd))
     if args.report_json:
-        path = Path(args.report_json)
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            path.write_text(json.dumps(rep, indent=2) + "\n", encoding="utf-8")
-        except OSError as exc:
-            raise CliError(f"cannot write --report-json {path}: {exc.strerror or exc}") from exc
-        print(f"wrote {path}")
+        write_report_json(args.report_json, rep)
     return 0

@@ -82,7 +82,8 @@ def run(args: argparse.Namespace) -> int:
         endpoint = f"tcp/127.0.0.1:{port}"
         say(
             f"watch both runs from another terminal: {cmd} monitor --connect {endpoint} "
-            "--listen none --wait 0"
+            f"--listen none --wait 0   (or the picture: {cmd} view --connect {endpoint} "
+            "--listen none --wait 0)"
         )
     say(STATUS_LEGEND)
     old = signal.signal(signal.SIGTERM, _sigterm)

@@ -14,6 +14,7 @@ import platform
 import sys
 
 from loadcam.errors import CliError
+from loadcam.output import write_report_json
 
 BENCHMARKS: dict[str, str] = {
     "vision": "detection speed (full frame vs a plain six-step baseline, ROI) and geometry cost",
@@ -54,7 +55,5 @@ def run(args: argparse.Namespace) -> int:
         module = importlib.import_module(f"loadcam.benchmarks.{name}")
         results[name] = module.run(quick=args.quick)
     if args.report_json:
-        from loadcam.cli import write_report_json
-
         write_report_json(args.report_json, results)
     return 0

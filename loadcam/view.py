@@ -40,8 +40,14 @@ from typing import Any
 import cv2
 import numpy as np
 
+from loadcam.bus import topics
+from loadcam.bus.ground import Reach, RecordError, add_wait_argument, read_record
+from loadcam.bus.session import add_bus_arguments, config_from_args, open_bus
 from loadcam.config import Config, ConfigError, load_config, replace_section
+from loadcam.control.blackbox import LogError, read_log
+from loadcam.detect import threshold
 from loadcam.errors import CliError
+from loadcam.timing import now_ns
 
 VALID_RGB = (40, 200, 40)
 MISS_RGB = (230, 40, 40)
@@ -208,8 +214,6 @@ class RerunSink:
             f"{vid}/camera/image", self.rr.EncodedImage(contents=jpeg, media_type="image/jpeg")
         )
         if self.mask:
-            from loadcam.detect import threshold
-
             mask = threshold(image, self.cfg.detect)
             self.rec.log(
                 f"{vid}/camera/mask", self.rr.SegmentationImage((mask > 0).astype(np.uint8))
@@ -280,7 +284,6 @@ def replay_items(path: Path) -> Iterator[tuple[Any, bytes | None]]:
     """The messages of a ``monitor --record`` file or folder, each with its preview JPEG
     when ``monitor --preview`` saved them beside it (the n-th preview of a vehicle is
     ``<vehicle>-<n>.jpg``)."""
-    from loadcam.bus.monitor import read_record
 
     files = sorted(path.glob("monitor-*.jsonl")) if path.is_dir() else [path]
     if not files:
@@ -311,7 +314,6 @@ def _is_blackbox(path: Path) -> bool:
 
 
 def replay_blackbox(sink: RerunSink, paths: Iterable[Path], vid: str) -> int:
-    from loadcam.control.blackbox import LogError, read_log
 
     rows = 0
     for p in paths:
@@ -329,8 +331,6 @@ def replay_blackbox(sink: RerunSink, paths: Iterable[Path], vid: str) -> int:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from loadcam.bus.monitor import add_wait_argument
-    from loadcam.bus.session import add_bus_arguments
 
     parser.add_argument("--config", metavar="FILE", help="config with the bus section (ground)")
     parser.add_argument(
@@ -371,7 +371,6 @@ def _open_recording(args: argparse.Namespace) -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
-    from loadcam.bus.session import config_from_args
 
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise CliError(f"--duration must be > 0 seconds, got {args.duration}")
@@ -387,8 +386,6 @@ def run(args: argparse.Namespace) -> int:
         blackbox = path.is_file() and _is_blackbox(path)
         items = None if blackbox else replay_items(path)
         if items is not None:
-            from loadcam.bus.monitor import RecordError
-
             try:
                 first = next(items, None)
             except RecordError as exc:
@@ -415,10 +412,6 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _live(args: argparse.Namespace, cfg: Config) -> int:
-    from loadcam.bus import topics
-    from loadcam.bus.monitor import Reach
-    from loadcam.bus.session import open_bus
-    from loadcam.timing import now_ns
 
     bus = open_bus(cfg)
     pattern = f"{topics.PREFIX}/{args.vehicle or '*'}/**"

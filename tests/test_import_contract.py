@@ -37,8 +37,6 @@ CYCLES = {
 # Pure modules that still import an impure package: engineer ux is moving the command
 # line and YAML out of geometry/calibrate.py (issue 14 item 3).
 IMPURE_EXCEPTIONS = {
-    ("loadcam.geometry.calibrate", "argparse"),
-    ("loadcam.geometry.calibrate", "yaml"),
     ("loadcam.geometry.calibrate", "cv2"),
 }
 # Imports of loadcam modules inside functions (they hide the dependency graph): allowed

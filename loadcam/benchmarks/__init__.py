@@ -7,6 +7,9 @@ import sys
 import tempfile
 from pathlib import Path
 
+from loadcam.config import Config
+from loadcam.render.recording import write_recording
+
 CHECKOUT_RECORDINGS = Path(__file__).resolve().parents[2] / "recorded_frames"
 
 # kind, frames, seed: the commands in recorded_frames/README.md
@@ -36,9 +39,6 @@ def recordings_root() -> Path:
 
 def recording(name: str, root: Path | None = None) -> Path:
     """The folder of one of ``recorded_frames/``'s recordings (rendered when missing)."""
-    from loadcam.config import Config
-    from loadcam.render.recording import write_recording
-
     if root is None:
         root = recordings_root()
     folder = root / name

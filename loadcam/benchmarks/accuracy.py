@@ -33,6 +33,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from loadcam.benchmarks import recordings_root
 from loadcam.capture.files import FolderSource
 from loadcam.config import Config, load_config
 from loadcam.geometry import load_from_swing
@@ -311,8 +312,6 @@ def synthetic(n: int) -> dict[str, Any]:
 
 
 def recordings(root: Path | None = None) -> dict[str, Any]:
-    from loadcam.benchmarks import recordings_root
-
     if root is None:
         root = recordings_root()
     out: dict[str, Any] = {}

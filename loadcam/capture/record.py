@@ -18,6 +18,7 @@ from typing import Any
 import cv2
 import yaml
 
+from loadcam.capture import open_source
 from loadcam.capture.base import FrameSource, SourceError
 from loadcam.config import Config, load_config, to_dict
 from loadcam.errors import CliError
@@ -128,8 +129,6 @@ def _clear_recording(out: Path) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from loadcam.errors import CliError
-
     if args.max_frames is not None and args.max_frames <= 0:
         raise CliError(f"--max-frames must be > 0, got {args.max_frames}")
     if not 1 <= args.quality <= 100:
@@ -163,7 +162,6 @@ def run(args: argparse.Namespace) -> int:
 
 def _record_source(args: argparse.Namespace, out: Path, cfg: Config) -> tuple[int, int]:
     """Open the source and record it; returns (frames written, bad inputs skipped)."""
-    from loadcam.capture import open_source
 
     try:
         source = open_source(args.source, cfg)

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import signal
 import sys
 from collections.abc import Callable
@@ -37,6 +38,7 @@ from typing import Any
 
 from loadcam.config import Config, ConfigError, load_config, replace_section
 from loadcam.errors import CliError
+from loadcam.output import command_prefix, write_report_json
 from loadcam.sim.sitl import flight_summary
 
 
@@ -242,7 +244,6 @@ def _sigterm(_signum: int, _frame: FrameType | None) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from loadcam.cli import command_prefix, write_report_json
     from loadcam.sim import report, runner
 
     if args.after_s is not None and args.after_s < 5.0:

@@ -19,6 +19,7 @@ import sys
 from pathlib import Path
 
 from loadcam.errors import CliError
+from loadcam.output import command_prefix, write_report_json
 
 DEMO_SCENARIOS = ["step", "step_no_swing_free"]
 SETTLE_S = 2.0
@@ -54,7 +55,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from loadcam.cli import command_prefix, write_report_json
     from loadcam.config import load_config
     from loadcam.sim import report, runner
     from loadcam.sim.cli import _sigterm, run_many

@@ -40,6 +40,7 @@ from typing import IO, Any
 import yaml
 
 from loadcam.config import BusConfig, Config, to_dict
+from loadcam.output import command_prefix
 from loadcam.sim import report, scenarios
 from loadcam.sim import sitl as bf
 from loadcam.sim.physics import swing_magnitude
@@ -366,8 +367,6 @@ def run_scenario(
             time.sleep(0.02)
 
     if announce is not None:
-        from loadcam.cli import command_prefix
-
         watch = (
             ""
             if bus_port

@@ -16,7 +16,7 @@ the viewer; with ``--save FILE.rrd`` it writes a recording instead, to open late
   searches next while it tracks (``detect.roi_scale`` x the blob); ``camera/reason`` — the
   miss reason; ``camera/mask`` — with ``--mask``, the HSV mask of the preview with the
   config's ``detect`` thresholds;
-* ``swing/north_deg``, ``swing/east_deg`` (DESIGN §3 ``swing_rad``, in degrees),
+* ``swing/north_deg``, ``swing/east_deg`` (``swing_rad`` of docs/design.md §3, in degrees),
   ``position/{north,east,height}_m`` and ``setpoint/{north,east,height}_m`` against time;
 * ``world/vehicle``, ``world/cable``, ``world/load``, ``world/setpoint`` in 3-D (NED, z down);
 * ``status/mode`` and ``status/flags`` — a line whenever they change.

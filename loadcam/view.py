@@ -30,6 +30,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import math
+import os
 import re
 import sys
 from collections.abc import Iterable, Iterator
@@ -349,6 +350,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_bus_arguments(parser)
 
 
+class ViewerError(Exception):
+    """The Rerun viewer could not be started (no display, no viewer binary): exit 1."""
+
+
 def _open_recording(args: argparse.Namespace) -> Any:
     rr = _rr()
     rec = rr.RecordingStream("loadcam")
@@ -360,17 +365,44 @@ def _open_recording(args: argparse.Namespace) -> Any:
             raise CliError(f"--save {path}: {exc.strerror or exc}") from exc
         rec.save(str(path))
     else:
+        # The viewer ships in the rerun-sdk wheel, beside this interpreter (.venv/bin/rerun),
+        # which need not be on PATH.
+        bin_dir = str(Path(sys.executable).parent)
+        if bin_dir not in os.environ.get("PATH", "").split(os.pathsep):
+            os.environ["PATH"] = bin_dir + os.pathsep + os.environ.get("PATH", "")
+        if sys.platform.startswith("linux") and not (
+            os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+        ):
+            raise ViewerError(
+                "no display for the Rerun viewer (DISPLAY and WAYLAND_DISPLAY are unset); "
+                "write a recording with --save FILE.rrd and open it where a display is "
+                "(rerun FILE.rrd)"
+            )
         try:
             rec.spawn()
         except Exception as exc:  # rerun raises its own error types for a viewer that fails
-            raise CliError(
-                f"cannot start the Rerun viewer ({str(exc).splitlines()[0] if str(exc) else exc}); "
-                "write a recording with --save FILE.rrd and open it where a display is"
+            first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise ViewerError(
+                f"cannot start the Rerun viewer ({first}); write a recording with "
+                "--save FILE.rrd and open it where a display is (rerun FILE.rrd)"
             ) from exc
     return rec
 
 
 def run(args: argparse.Namespace) -> int:
+    try:
+        return _run(args)
+    except RuntimeError as exc:  # the SDK's sink to a viewer that went away
+        print(
+            f"loadcam view: the Rerun viewer is gone: {str(exc).splitlines()[0]}", file=sys.stderr
+        )
+        return 1
+    except ViewerError as exc:
+        print(f"loadcam view: {exc}", file=sys.stderr)
+        return 1
+
+
+def _run(args: argparse.Namespace) -> int:
 
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise CliError(f"--duration must be > 0 seconds, got {args.duration}")

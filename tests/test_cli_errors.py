@@ -42,6 +42,7 @@ class Case:
     one_line: bool = False
     timeout_s: float = 60.0
     stdout: bool = False  # the reason is a report line on stdout (doctor's FAIL lines)
+    env: dict[str, str] = field(default_factory=dict)  # set (or, when "", unset) for the run
 
 
 # Every sub-command that reads --config, with what else it needs to get that far.
@@ -203,6 +204,11 @@ CASES: list[Case] = [
         ["view", "--connect", "tcp/127.0.0.1:{port}", "--listen", "none", "--wait", "2",
          "--save", "{tmp}/v.rrd"], 1, "nothing answered at tcp/127.0.0.1:",
     ),
+    Case(
+        "view-no-display", ["view", "--replay", "{tmp}/d"], 1, "no display for the Rerun viewer",
+        files={"d/monitor-1.jsonl": '{"key": "loadcam/d1/preview", "t_rx_ns": 1, "msg": null}\n'},
+        env={"DISPLAY": "", "WAYLAND_DISPLAY": ""}, one_line=True,
+    ),
     Case("view-save-not-rrd", ["view", "--save", "{tmp}/v.png"], 2,
          "a Rerun recording's name ends in .rrd", one_line=True),
     Case("track-wait-negative", ["track", "--source", "sim", "--wait", "-1"], 2,
@@ -235,6 +241,8 @@ def test_bad_input_gives_one_line_and_no_traceback(case: Case, tmp_path: Path) -
     _write(tmp_path, case.files)
     port = free_port()
     argv = [_fill(a, tmp_path, port) for a in case.argv]
+    env = {k: v for k, v in os.environ.items() if case.env.get(k, v) != ""}
+    env.update({k: v for k, v in case.env.items() if v})
     out = subprocess.run(
         [sys.executable, "-m", "loadcam", *argv],
         cwd=tmp_path,
@@ -242,6 +250,7 @@ def test_bad_input_gives_one_line_and_no_traceback(case: Case, tmp_path: Path) -
         text=True,
         timeout=case.timeout_s,
         stdin=subprocess.DEVNULL,
+        env=env,
     )
     assert "Traceback" not in out.stderr + out.stdout, out.stderr
     assert ".rs:" not in out.stderr, "a Rust source path reached the user"

@@ -191,7 +191,8 @@ def run_phase(
             snapshot(status, counts)[2] - counted_start < sent_total and time.monotonic() < deadline
         ):
             time.sleep(0.1)
-        last = status.get() or {}
+        last_msg = status.get()
+        last = to_dict(last_msg) if last_msg is not None else {}
         counted_total = snapshot(status, counts)[2] - counted_start
         b, f = statistics.median(base), statistics.median(flooded)
         return {

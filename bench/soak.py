@@ -292,7 +292,8 @@ def main() -> int:
                     samples.setdefault("render", []).append((now - t_fly, r))
             if now >= next_step:
                 next_step += args.step_every
-                mode = (control_state.get() or {}).get("mode")
+                cs = control_state.get()
+                mode = schema.to_dict(cs).get("mode") if cs is not None else None
                 if mode == "position_hold":  # dropped out (e.g. a failsafe): back to the test mode
                     bus.publish("control/mode", {"mode": "swing_free_loiter"})
                 north = not north
@@ -301,7 +302,8 @@ def main() -> int:
             if now >= next_print:
                 next_print += 30.0
                 rss = ", ".join(f"{n} {s[-1][1] / MB:.0f} MB" for n, s in samples.items() if s)
-                cs = control_state.get() or {}
+                cs_msg = control_state.get()
+                cs = schema.to_dict(cs_msg) if cs_msg is not None else {}
                 print(
                     f"  {now - t_fly:6.0f} s  mode {cs.get('mode', '-')}  RSS {rss}  "
                     f"frames {world.counters.frames_sent}",

@@ -413,6 +413,19 @@ def run_scenario(
             "no control/state from loadcam control",
             "starting",
         )
+        if sitl_fc is not None:
+            # Real firmware: RXLOSS clears ~0.5 s after the controller's RC starts; an arm
+            # sent before that is refused and latched until the switch is toggled (1 s).
+            wait_for(
+                lambda: (
+                    (s := last_control_status[0]) is not None
+                    and s.fc_arming_disabled is not None
+                    and not s.fc_arming_disabled
+                ),
+                READY_TIMEOUT_S,
+                "the firmware still refuses to arm with loadcam control's RC flowing",
+                "fc ready",
+            )
         lead_in = float(getattr(cfg.control, "traj_lead_in_s", 0.0))
         steps = scenarios.script(scenario, start, lead_in)
         action = next(steps)

@@ -77,7 +77,7 @@ def test_a_camera_off_run_flies_on_the_model_and_never_past_its_bound(
     for r in rows:  # past the bound: not flown, and the swing term is off
         errs = [float(r[c]) for c in ("phys_error_rad", "esn_error_rad") if r[c]]
         if r["swing_source"] != "vision" and errs and min(errs) > bound:
-            assert r["swing_source"] == "none" and r["swing_n_rad"] == ""
+            assert r["swing_source"] == "none" and r["swing_about_n_rad"] == ""
     fig = report.camera_off_report(tmp_path, [sc.name], {})[sc.name]
     assert fig["window_s"] == pytest.approx(10.0, abs=0.05)
     assert fig["share_model"] > 0.5

@@ -193,11 +193,11 @@ def test_controller_figures_from_its_black_box(tmp_path: Path) -> None:
     bb.mkdir()
     with (bb / "control-1.csv").open("w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["t_ns", "mode", "swing_n_rad", "swing_e_rad", "events"])
+        w.writerow(["t_ns", "mode", "swing_about_n_rad", "swing_about_e_rad", "events"])
         for i, t_ns in enumerate(range(2_100_000_000, 15_000_000_000, 10_000_000)):
             late = float(np.interp(t_ns - 50_000_000, truth["t_ns"], truth["swing_e_rad"]))
             mode = "failsafe" if i == 500 else "swing_free_loiter"
-            w.writerow([t_ns, mode, late, 0.0, "mode:a>b:bus" if i == 500 else ""])
+            w.writerow([t_ns, mode, 0.0, late, "mode:a>b:bus" if i == 500 else ""])
         f.write("15000000000,swing_free_lo")  # a torn last line
     f = report.scenario_figures(tmp_path)
     assert f["controller_swing_delay_ms"] == pytest.approx(50.0, abs=5.0)

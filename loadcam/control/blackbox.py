@@ -51,10 +51,10 @@ COLUMNS: tuple[str, ...] = (
     "load_n",
     "load_e",
     "load_d",
-    "swing_n_rad",
-    "swing_e_rad",
-    "swing_rate_n",
-    "swing_rate_e",
+    "swing_about_n_rad",  # docs/design.md §3's swing_rad[0]: atan2(e, d)
+    "swing_about_e_rad",  # swing_rad[1]: atan2(n, d)
+    "swing_rate_about_n_rad_s",
+    "swing_rate_about_e_rad_s",
     "swing_age_s",
     "swing_source",
     "swing_model",
@@ -129,10 +129,11 @@ def make_row(
         row.update(load_n=load_ned[0], load_e=load_ned[1], load_d=load_ned[2])
     if est is not None:
         row.update(
-            swing_n_rad=est.angle_n,
-            swing_e_rad=est.angle_e,
-            swing_rate_n=est.rate_n,
-            swing_rate_e=est.rate_e,
+            # the estimator's angle_n = atan2(n, d) is the tilt about east, and so on
+            swing_about_n_rad=est.angle_e,
+            swing_about_e_rad=est.angle_n,
+            swing_rate_about_n_rad_s=est.rate_e,
+            swing_rate_about_e_rad_s=est.rate_n,
             swing_age_s=est.age_s,
         )
     if sp is not None:

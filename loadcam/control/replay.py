@@ -57,7 +57,7 @@ def summarise(rows: list[dict[str, str]]) -> dict[str, ModeSummary]:
             s.time_s += t - prev_t
         prev_t = t
         s.rows += 1
-        sw = math.hypot(number(row, "swing_n_rad"), number(row, "swing_e_rad"))
+        sw = math.hypot(number(row, "swing_about_n_rad"), number(row, "swing_about_e_rad"))
         if math.isfinite(sw):
             deg = math.degrees(sw)
             s._swing_sq += deg * deg
@@ -166,12 +166,12 @@ def plot_log(rows: list[dict[str, str]], path: str | Path, title: str = "") -> P
     )
     on_model = [r.get("swing_source") == "model" for r in rows]
     swing_lines = {
-        "swing north": plot.degrees(col("swing_n_rad")),
-        "swing east": plot.degrees(col("swing_e_rad")),
+        "swing about north": plot.degrees(col("swing_about_n_rad")),
+        "swing about east": plot.degrees(col("swing_about_e_rad")),
     }
     if any(on_model):
         swing_lines["on the model (no vision)"] = [
-            v if m else math.nan for v, m in zip(plot.degrees(col("swing_n_rad")), on_model)
+            v if m else math.nan for v, m in zip(plot.degrees(col("swing_about_n_rad")), on_model)
         ]
     plot.lines(axes[2], t, swing_lines, ylabel="swing (°)")
     plot.lines(

@@ -117,7 +117,10 @@ def load_run(files: list[Path], vehicle: Vehicle, min_height_m: float) -> Run:
         rc = tuple(number(r, c) for c in ("rc_roll", "rc_pitch", "rc_throttle"))
         sent = rc if all(math.isfinite(v) for v in rc) else None  # type: ignore[assignment]
         flown = flown or number(r, "pos_d") < -min_height_m
-        y = [number(r, c) for c in ("swing_n_rad", "swing_e_rad", "swing_rate_n", "swing_rate_e")]
+        # the estimator's order: angle_n = atan2(n, d) (about east), angle_e, rate_n, rate_e
+        cols = ("swing_about_e_rad", "swing_about_n_rad")
+        rates = ("swing_rate_about_e_rad_s", "swing_rate_about_n_rad_s")
+        y = [number(r, c) for c in (*cols, *rates)]
         if (
             r.get("swing_source") == "vision"
             and "swing_bridged" not in r.get("flags", "").split("|")

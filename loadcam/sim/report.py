@@ -285,9 +285,10 @@ def controller_figures(
         "controller_events": events,
     }
     est = [
-        (float(r["t_ns"]), float(r["swing_n_rad"]), float(r["swing_e_rad"]))
+        (float(r["t_ns"]), float(r["swing_about_n_rad"]), float(r["swing_about_e_rad"]))
         for r in use
-        if r.get("swing_n_rad") not in (None, "") and r.get("swing_e_rad") not in (None, "")
+        if r.get("swing_about_n_rad") not in (None, "")
+        and r.get("swing_about_e_rad") not in (None, "")
     ]
     if len(est) < 10:
         out.update({"controller_swing_rms_deg": None, "controller_swing_delay_ms": None})
@@ -297,10 +298,10 @@ def controller_figures(
     ee = np.array([e[2] for e in est])
 
     def rms_at(shift_ns: float) -> float:
-        # the black box's swing_n is the tilt towards north, atan2(n, d): design.md's
-        # swing_rad[1] (about east); swing_e is swing_rad[0] (loadcam.control.swing)
-        tn = np.interp(t_est - shift_ns, truth["t_ns"], truth["swing_e_rad"])
-        te = np.interp(t_est - shift_ns, truth["t_ns"], truth["swing_n_rad"])
+        # truth.csv's swing_n_rad / swing_e_rad are about north / about east, as the
+        # black box's swing_about_n_rad / swing_about_e_rad
+        tn = np.interp(t_est - shift_ns, truth["t_ns"], truth["swing_n_rad"])
+        te = np.interp(t_est - shift_ns, truth["t_ns"], truth["swing_e_rad"])
         return math.degrees(float(np.sqrt(np.mean((en - tn) ** 2 + (ee - te) ** 2))))
 
     shifts = np.arange(-300, 301, 5) * 1e6
@@ -590,7 +591,8 @@ THESIS_MSE_M2: dict[str, tuple[float, float]] = {
     "RTRL": (0.0231, 0.0091),
 }
 ESTIMATORS: dict[str, tuple[str, str]] = {
-    "used": ("swing_n_rad", "swing_e_rad"),
+    # (angle_n, angle_e) in the estimator's order: angle_n = atan2(n, d) = about east
+    "used": ("swing_about_e_rad", "swing_about_n_rad"),
     "physics": ("phys_n_rad", "phys_e_rad"),
     "esn": ("esn_n_rad", "esn_e_rad"),
 }

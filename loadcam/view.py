@@ -266,7 +266,7 @@ class RerunSink:
         sp = [num("sp_n"), num("sp_e"), num("sp_d")]
         if all(x is not None for x in sp):
             self.setpoint(vid, sp)
-        sw = [num("swing_n_rad"), num("swing_e_rad")]
+        sw = [num("swing_about_n_rad"), num("swing_about_e_rad")]
         load = [num("load_n"), num("load_e"), num("load_d")]
         if all(x is not None for x in sw):
             self._scalar(f"{vid}/swing/north_deg", math.degrees(sw[0]))  # type: ignore[arg-type]

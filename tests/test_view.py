@@ -66,7 +66,7 @@ def test_a_black_box_log(tmp_path: Path) -> None:
                 "t_ns": 5 * S + k * 10_000_000, "mode": "position_hold" if k < 20 else "swing_free_loiter",
                 "armed": 1, "pos_n": 0.01 * k, "pos_e": 0.0, "pos_d": -1.8,
                 "load_n": 0.0, "load_e": math.sin(swing_n), "load_d": math.cos(swing_n),
-                "swing_n_rad": swing_n, "swing_e_rad": 0.0, "sp_n": 1.0, "sp_e": 0.0, "sp_d": -1.8,
+                "swing_about_n_rad": swing_n, "swing_about_e_rad": 0.0, "sp_n": 1.0, "sp_e": 0.0, "sp_d": -1.8,
                 "flags": "load_stale" if k < 5 else "",
             }
         )  # fmt: skip

@@ -90,6 +90,14 @@ control:
   swing_meas_noise_rad: 0.02  # [0.0001..1.0] load angle measurement noise
   swing_process_noise: 2.0  # [0.0..1000.0] swing accel noise, rad^2/s^3
   swing_gate_sigma: 6.0  # [0.0..100.0] refuse a load angle this many sigma off the filter; 0 = off
+  swing_law: "offset"  # [accel | offset] accel: swing feedback on the acceleration command, placed on the vehicle + pendulum model (swing_damping_ratio); offset: eq 7.34 setpoint offset (swing_gain)
+  swing_damping_ratio: 0.5  # [0.0..1.0] accel law: closed-loop damping ratio of the pendulum mode
+  swing_accel_scale: 1.0  # [0.0..3.0] accel law: scale on the placed swing gains (1 = as placed)
+  swing_lead_s: 0.0  # [0.0..0.5] accel law: damp the swing predicted this far ahead (the attitude loop's lag)
+  swing_reference: "absolute"  # [absolute | equilibrium] damp the whole swing angle, or the swing about the lean the path's acceleration needs (trajectories)
+  swing_shaper: "none"  # [none | zv | zvd] input shaping of setpoint steps and trajectories in the swing-free modes
+  adapt_cable: false  # the swing gains follow the cable length identified in flight
+  cable_warn_fraction: 0.1  # [0.01..1.0] warn (flag cable_mismatch) when the identified length is this far from load.cable_length_m
   load_timeout_s: 0.0  # [0.0..5.0] load stale after; 0 = 3 camera frames
   load_stream_timeout_s: 0.0  # [0.0..5.0] no load message at all for this long (tracker gone): swing term off at once, no bridging; 0 = 3 camera frames
   pose_source: "bus"  # [bus | msp] vehicle/pose on the bus or MSP GPS

@@ -307,6 +307,45 @@ class ControlConfig:
     swing_gate_sigma: float = key(
         6.0, lo=0.0, hi=100.0, doc="refuse a load angle this many sigma off the filter; 0 = off"
     )
+    swing_law: str = key(
+        "offset",
+        choices=("accel", "offset"),
+        doc="accel: swing feedback on the acceleration command, placed on the vehicle + "
+        "pendulum model (swing_damping_ratio); offset: eq 7.34 setpoint offset (swing_gain)",
+    )
+    swing_damping_ratio: float = key(
+        0.5, lo=0.0, hi=1.0, doc="accel law: closed-loop damping ratio of the pendulum mode"
+    )
+    swing_accel_scale: float = key(
+        1.0, lo=0.0, hi=3.0, doc="accel law: scale on the placed swing gains (1 = as placed)"
+    )
+    swing_lead_s: float = key(
+        0.0,
+        lo=0.0,
+        hi=0.5,
+        doc="accel law: damp the swing predicted this far ahead (the attitude loop's lag)",
+    )
+    swing_reference: str = key(
+        "absolute",
+        choices=("absolute", "equilibrium"),
+        doc="damp the whole swing angle, or the swing about the lean the path's "
+        "acceleration needs (trajectories)",
+    )
+    swing_shaper: str = key(
+        "none",
+        choices=("none", "zv", "zvd"),
+        doc="input shaping of setpoint steps and trajectories in the swing-free modes",
+    )
+    adapt_cable: bool = key(
+        False, doc="the swing gains follow the cable length identified in flight"
+    )
+    cable_warn_fraction: float = key(
+        0.1,
+        lo=0.01,
+        hi=1.0,
+        doc="warn (flag cable_mismatch) when the identified length is this far from "
+        "load.cable_length_m",
+    )
     load_timeout_s: float = key(0.0, lo=0.0, hi=5.0, doc="load stale after; 0 = 3 camera frames")
     load_stream_timeout_s: float = key(
         0.0,
@@ -492,6 +531,13 @@ class AirframeConfig:
 @dataclass(frozen=True)
 class SimConfig:
     physics_hz: float = key(500.0, lo=100.0, hi=5000.0, doc="simulator RK4 step rate")
+    cable_length_m: float = key(
+        0.0,
+        lo=0.0,
+        hi=50.0,
+        doc="the simulated cable's true length; 0 = load.cable_length_m (set it to fly "
+        "with a wrong config)",
+    )
     start_ned_m: list[float] = key(
         factory=lambda: [0.0, 0.0, -1.8], lo=-1000.0, hi=0.0, length=3, doc="vehicle start, NED"
     )

@@ -158,6 +158,9 @@ class ControlState(Message, frozen=True, kw_only=True, omit_defaults=False):
     last_event: str | None = None
     pose_ned_m: Vec3 | None = None
     fc_armed: bool | None = None
+    # the pendulum identified in flight (loadcam.control.pendulum.state_fields): length_m,
+    # length_sd_m, damping_ratio, swing_s, ready, config_length_m, used_length_m
+    pendulum: dict[str, Any] | None = None
 
 
 class ModeCommand(Message, frozen=True, kw_only=True, omit_defaults=True):

@@ -15,8 +15,10 @@ from loadcam.control.model import ModelParams, ModelState, model_step
 G = laws.G
 
 
-def params(**control):
-    return swing.SwingParams.from_config(from_dict(Config, {"control": control}))
+def params(load=None, **control):
+    return swing.SwingParams.from_config(
+        from_dict(Config, {"control": control, "load": load or {}})
+    )
 
 
 def free_swing(t, amp=0.2, length=1.0):
@@ -92,7 +94,7 @@ def test_filter_bridges_a_short_gap_then_gives_up():
 def test_filter_uses_the_vehicle_acceleration():
     """A vehicle accelerating north sets a still load swinging; the filter predicts that
     swing through a 2 s gap from the logged acceleration alone."""
-    p = params(swing_bridge_s=2.0)
+    p = params(swing_bridge_s=2.0, load={"mass_kg": 0.0})
     m = ModelParams(mass_ratio=0.0, attitude_lag_s=0.0)
     s = ModelState()
     flt = swing.SwingFilter()
@@ -229,3 +231,92 @@ def test_false_detection_is_gated_and_a_real_change_restarts():
     p0 = params(swing_gate_sigma=0.0)
     fused, reason = swing.measure(flt, t + 33_000_000, before.angle_n + 0.5, 0.0, p0)
     assert reason is None and fused.n.angle > flt.n.angle + 0.2
+
+
+# --------------------------------------------------------------------------- accel law
+
+
+def _closed_loop_poles(length, mu, kp, kd, g):
+    """Eigenvalues of the vehicle + pendulum model (module doc of accel_gains) under the
+    PD and the placed swing gains, as (frequency, damping ratio) pairs."""
+    import numpy as np
+
+    k = 1.0 + mu
+    a = np.zeros((4, 4))
+    a[0, 1] = 1.0
+    a[1] = [-k * kp, -k * kd, k * g.k_angle + mu * G, k * g.k_rate]
+    a[2, 3] = 1.0
+    a[3] = [k * kp / length, k * kd / length, -k * (G + g.k_angle) / length, -k * g.k_rate / length]
+    ev = [e for e in np.linalg.eigvals(a) if e.imag >= 0]
+    return sorted((abs(e), -e.real / abs(e)) for e in ev)
+
+
+@pytest.mark.parametrize("length", [0.5, 1.0, 2.0, 3.0])
+def test_accel_gains_place_the_pendulum_mode(length):
+    mu, kp, kd = 0.176, 1.5, 2.0
+    g = swing.accel_gains(length, mu, kp, kd, 0.4)
+    poles = _closed_loop_poles(length, mu, kp, kd, g)
+    wp = math.sqrt((1 + mu) * G / length)
+    pend = min(poles, key=lambda p: abs(p[0] - wp))
+    assert pend[0] == pytest.approx(wp, rel=1e-6) and pend[1] == pytest.approx(0.4, abs=1e-6)
+    other = next(p for p in poles if p is not pend)
+    assert other[1] == pytest.approx(g.zeta_position, abs=1e-6) and other[1] >= 0.3
+    # without the swing gains the pendulum is undamped
+    none = _closed_loop_poles(length, mu, kp, kd, swing.accel_gains(length, mu, kp, kd, 0.0))
+    assert min(p[1] for p in none) < 0.1
+
+
+def test_accel_gains_keep_the_position_mode_damped():
+    """Asking too much damping of a long pendulum takes it from the position mode only
+    down to zeta_min; the pendulum then gets what is left."""
+    g = swing.accel_gains(20.0, 0.176, 1.5, 2.0, 1.0)
+    assert g.zeta_position == pytest.approx(0.3) and 0 < g.zeta_pendulum < 1.0
+
+
+@pytest.mark.parametrize("kind", ["zv", "zvd"])
+def test_shaper_cancels_the_mode_and_tolerates_a_wrong_frequency(kind):
+    """A shaped step leaves (almost) no oscillation of the mode it was built for; ZVD also
+    for a pendulum 10 % off in frequency (a cable 20 % off)."""
+    omega, zeta = 3.0, 0.05
+
+    def residual(shaper, w):
+        wd = w * math.sqrt(1 - zeta**2)
+        c = sum(a * math.exp(zeta * w * t) * math.cos(wd * t) for t, a in shaper)
+        s = sum(a * math.exp(zeta * w * t) * math.sin(wd * t) for t, a in shaper)
+        return math.hypot(c, s) * math.exp(-zeta * w * shaper[-1][0])
+
+    imp = swing.shaper_impulses(kind, omega, zeta)
+    assert sum(a for _, a in imp) == pytest.approx(1.0)
+    assert residual(imp, omega) < 1e-9
+    assert residual(((0.0, 1.0),), omega) == pytest.approx(1.0)
+    off = residual(imp, omega * 1.1)
+    assert off < (0.05 if kind == "zvd" else 0.2)
+    assert swing.shaped_fraction(imp, -0.1) == 0 and swing.shaped_fraction(imp, 100) == 1.0
+    with pytest.raises(ValueError, match="shaper must be one of"):
+        swing.shaper_impulses("zvdd", omega, zeta)
+
+
+def test_equilibrium_is_the_lean_of_the_path():
+    eq = swing.equilibrium((G, 0.0, 0.0), (0.0, 1.0, 0.0))
+    assert eq.angle_n == pytest.approx(-math.pi / 4)  # 1 g north: the load hangs 45° south
+    assert eq.angle_e == 0.0 and eq.rate_e == pytest.approx(-1.0 / G)
+
+
+def test_accel_term_fades_in_and_out():
+    p = params(swing_law="accel", swing_filter_s=0.1)
+    est = swing.SwingEstimate(0.1, 0.0, 0.0, 0.0, 0.0, False)
+    st, a = swing.accel_step(swing.DampState(), est, p, 0.01)
+    assert a[0] == pytest.approx(0.1 * 0.1 * p.k_angle) and a[1] == 0.0
+    for _ in range(20):
+        st, a = swing.accel_step(st, est, p, 0.01)
+    assert a[0] == pytest.approx(0.1 * p.k_angle)  # chases the load north
+    st, a2 = swing.accel_step(st, None, p, 0.01)  # estimate lost: fades, no step
+    assert 0 < a2[0] < a[0] and a2[0] == pytest.approx(0.9 * a[0])
+
+
+def test_filter_mass_ratio_effective_length():
+    """The tilt that holds vehicle and load accelerates the vehicle (1 + mu) times harder,
+    so the filter's pendulum is L / (1 + mu) (the simulator's coupled period)."""
+    p = params(load={"mass_kg": 0.126})
+    assert p.mass_ratio == pytest.approx(0.126 / (0.84 - 0.126))
+    assert p.omega == pytest.approx(math.sqrt(G * (1 + p.mass_ratio) / 1.0))

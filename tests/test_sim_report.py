@@ -172,6 +172,7 @@ def test_comparisons_and_targets() -> None:
     assert rep["comparisons"]["step"]["residual_swing_ratio"] == pytest.approx(0.1)
     assert "circle" not in rep["comparisons"]
     met = {t["name"]: t["met"] for t in report.targets(rep)}
+    # issue 12: step <= 0.10, settling <= 3 s, figure-of-eight <= 0.35
     assert met == {
         "step residual swing ratio": True,
         "step swing settling": True,
@@ -180,8 +181,35 @@ def test_comparisons_and_targets() -> None:
     text = report.format_report({**rep, "targets": report.targets(rep)})
     assert "NOT MET" in text and "step_no_swing_free" in text
     # figures are printed to their precision, with units (not 2.805999999999999)
-    assert "target step swing settling: 2.81 s (want <= 6 s) -> MET" in text
+    assert "target step swing settling: 2.81 s (want <= 3 s) -> MET" in text
     assert "90.3%" in text and "2.805999" not in text
+    # a run with the config's cable 20 % off: the step may reach 0.15; the identified
+    # length is checked against the simulated cable
+    sc["step"].update(
+        cable_length_m=1.0,
+        true_cable_length_m=0.8,
+        pendulum_error=0.03,
+        pendulum_length_m=0.824,
+        pendulum_length_sd_m=0.01,
+        pendulum_damping=0.01,
+        pendulum_first_ready_s=4.0,
+        pendulum_within_5pct_from_s=5.0,
+        residual_swing_deg=0.6,
+    )
+    rep = {"scenarios": sc, "comparisons": report.comparisons(sc, COMPARISONS)}
+    got = {t["name"]: (t["want"], t["met"]) for t in report.targets(rep)}
+    assert got["step residual swing ratio"] == ("<= 0.15", True)
+    assert got["step identified cable length error"] == ("<= 0.05", True)
+    assert "pendulum identified L = 0.824" in report.format_report(rep)
+
+
+def test_pendulum_figures() -> None:
+    rows = [[i * 1e8, 1.3 if i < 50 else 1.02, 0.01, 0.0, i >= 40] for i in range(100)]
+    f = report.pendulum_figures(rows, 1.0, 0.0)
+    assert f["pendulum_error"] == pytest.approx(0.02)
+    assert f["pendulum_first_ready_s"] == pytest.approx(4.0)
+    assert f["pendulum_within_5pct_from_s"] == pytest.approx(5.0)
+    assert report.pendulum_figures(rows, 1.0, 1e12) == {}
 
 
 def test_controller_figures_from_its_black_box(tmp_path: Path) -> None:

@@ -75,6 +75,12 @@ COLUMNS: tuple[str, ...] = (
     "rc_aux",
     "flags",
     "events",
+    # the pendulum identified in flight (loadcam.control.pendulum) and the length in use
+    "pend_length_m",
+    "pend_length_sd_m",
+    "pend_damping",
+    "pend_ready",
+    "cable_used_m",
 )
 HEADER = ",".join(COLUMNS) + "\n"
 
@@ -147,6 +153,16 @@ def make_row(
             row.update(zip(("phys_n_rad", "phys_e_rad", "phys_error_rad"), choice.physics))
         if choice.esn is not None:
             row.update(zip(("esn_n_rad", "esn_e_rad", "esn_error_rad"), choice.esn))
+    pend = out.pendulum
+    if pend is not None:
+        row.update(
+            pend_length_m=pend.length_m,
+            pend_length_sd_m=pend.length_sd_m,
+            pend_damping=pend.damping_ratio,
+            pend_ready=pend.ready,
+        )
+    if out.cable_length_m > 0:
+        row["cable_used_m"] = out.cable_length_m
     return row
 
 

@@ -21,6 +21,7 @@ from loadcam import schema
 from loadcam.bus import topics
 from loadcam.config import Config
 from loadcam.control import inputs as inp
+from loadcam.control import pendulum
 from loadcam.control.blackbox import BlackBox, make_row
 from loadcam.control.laws import Sticks
 from loadcam.control.step import (
@@ -183,6 +184,7 @@ class ControlLoop:
         self.counters = Counters()
         self.last_error = ""
         self.last_event = ""
+        self._cable_warned = False  # the cable_mismatch warning is said once per episode
         self.stopping = False
         self.state: ControllerState = initial_state(self.step_cfg)
         self.attitude: Attitude | None = None
@@ -384,6 +386,9 @@ class ControlLoop:
             last_event=self.last_event,
             pose_ned_m=self.state.pose.pos if self.state.pose else None,
             fc_armed=self.fc_armed,
+            pendulum=pendulum.state_fields(
+                out.pendulum, self.cfg.load.cable_length_m, out.cable_length_m
+            ),
         )
 
     def status_message(self, extra_counters: dict[str, Any] | None = None) -> schema.Status:
@@ -447,6 +452,15 @@ class ControlLoop:
         for e in out.events:
             self.last_event = f"{e.kind} {e.old} -> {e.new} ({e.cause})"
             self.say(self.last_event)
+        mismatch = "cable_mismatch" in out.flags
+        if mismatch and not self._cable_warned and out.pendulum is not None:
+            c = self.cfg
+            self.say(
+                pendulum.mismatch_warning(
+                    out.pendulum, c.load.cable_length_m, c.control.cable_warn_fraction
+                )
+            )
+        self._cable_warned = mismatch
         self.send(self.rc_command(out, dt), now)
         self.loops += 1
         self._fps_n += 1

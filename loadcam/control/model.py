@@ -2,8 +2,9 @@
 (the full simulator is :mod:`loadcam.sim`). NED, SI units.
 
 The vehicle follows the commanded roll and pitch through a first-order lag (the FC's
-angle mode), accelerates horizontally by the thrust tilt (``a = accel_from_tilt``) plus the
-cable's pull ``mu g sin(angle)`` (``mu`` = load mass / vehicle mass), and vertically by
+angle mode), accelerates horizontally by the thrust tilt (``(1 + mu) accel_from_tilt``: the
+thrust holds vehicle and load) plus the cable's pull ``mu g sin(angle)`` (``mu`` = load
+mass / vehicle mass), and vertically by
 the throttle through eqs 4.19-4.20 with a true hover throttle that may differ from the
 configured one. The load is a pendulum per horizontal axis driven by the vehicle's
 acceleration: ``angle'' = -(g/L) sin(angle) - a cos(angle) / L``.
@@ -56,8 +57,11 @@ def model_step(s: ModelState, cmd: AttitudeCommand, p: ModelParams, dt: float) -
     thrust_g = (cmd.throttle_us - p.min_throttle_us) / span  # thrust in g
     a_d = G - thrust_g * G * math.cos(roll) * math.cos(pitch)
     an_sw, ae_sw = s.swing
-    a_n += p.mass_ratio * G * math.sin(an_sw) + p.wind_m_s2[0]
-    a_e += p.mass_ratio * G * math.sin(ae_sw) + p.wind_m_s2[1]
+    # the hover thrust carries vehicle and load, so its tilt accelerates the vehicle alone
+    # (1 + mu) times harder; the cable pulls it towards the load
+    k = 1.0 + p.mass_ratio
+    a_n = k * a_n + p.mass_ratio * G * math.sin(an_sw) + p.wind_m_s2[0]
+    a_e = k * a_e + p.mass_ratio * G * math.sin(ae_sw) + p.wind_m_s2[1]
     a_d += p.wind_m_s2[2]
     acc = (a_n, a_e, a_d)
     length = p.cable_length_m

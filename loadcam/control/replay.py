@@ -115,6 +115,52 @@ def source_line(sources: SourceSummary) -> str:
     return "swing source: " + ", ".join(f"{k} {v:.1f} s" for k, v in sources.time_s.items())
 
 
+@dataclass
+class PendulumSummary:
+    """The pendulum the controller identified (the last estimate of the log), the cable
+    length its gains used, and whether the config's length was flagged as off."""
+
+    length_m: float
+    length_sd_m: float
+    damping_ratio: float
+    ready: bool
+    cable_used_m: float
+    mismatch_flagged: bool
+
+
+def pendulum_summary(rows: list[dict[str, str]]) -> PendulumSummary | None:
+    """The last identified pendulum in the log (a ready estimate preferred), or None."""
+    last: dict[str, str] | None = None
+    for row in rows:
+        if not row.get("pend_length_m"):
+            continue
+        if last is None or row.get("pend_ready") == "1" or last.get("pend_ready") != "1":
+            last = row
+    if last is None:
+        return None
+    flagged = any("cable_mismatch" in (r.get("flags") or "") for r in rows)
+    return PendulumSummary(
+        number(last, "pend_length_m"),
+        number(last, "pend_length_sd_m"),
+        number(last, "pend_damping"),
+        last.get("pend_ready") == "1",
+        number(last, "cable_used_m"),
+        flagged,
+    )
+
+
+def pendulum_line(p: PendulumSummary) -> str:
+    text = (
+        f"pendulum identified: L = {p.length_m:.3f} ± {p.length_sd_m:.3f} m, "
+        f"damping ratio {p.damping_ratio:.3f}" + ("" if p.ready else " (not settled yet)")
+    )
+    if math.isfinite(p.cable_used_m):
+        text += f"; gains used L = {p.cable_used_m:.3f} m"
+    if p.mismatch_flagged:
+        text += "; WARNING: differs from load.cable_length_m by more than cable_warn_fraction"
+    return text
+
+
 def _fmt(v: float, spec: str) -> str:
     return "-" if math.isnan(v) else format(v, spec)
 
@@ -213,6 +259,7 @@ def run(args: argparse.Namespace) -> int:
     summary = summarise(rows)
     sources = swing_sources(rows)
     events = [(r["t_ns"], r["events"]) for r in rows if r.get("events")]
+    pend = pendulum_summary(rows)
     if args.json:
         print(
             json.dumps(
@@ -221,6 +268,7 @@ def run(args: argparse.Namespace) -> int:
                     "rows": len(rows),
                     "torn_lines": torn,
                     "modes": [s.public() for s in summary.values()],
+                    "pendulum": None if pend is None else asdict(pend),
                     "events": [{"t_ns": int(t), "events": e.split("|")} for t, e in events],
                     "swing_sources_s": sources.time_s if sources else None,
                     "swing_source_changes": [
@@ -238,6 +286,8 @@ def run(args: argparse.Namespace) -> int:
             + (f"; {torn} torn line(s) dropped (crash)" if torn else "")
         )
         print(table(summary))
+        if pend is not None:
+            print(pendulum_line(pend))
         t0 = number(rows[0], "t_ns")
         for t, e in events:
             print(f"  {(int(t) - t0) / 1e9:8.2f} s  {e.replace('|', ', ')}")

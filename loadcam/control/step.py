@@ -30,7 +30,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from loadcam.config import Config, ControlConfig
-from loadcam.control import laws, safety, swing
+from loadcam.control import laws, pendulum, safety, swing
 from loadcam.control.inputs import (
     ArmRequest,
     Command,
@@ -43,6 +43,7 @@ from loadcam.control.inputs import (
 )
 from loadcam.control.laws import AttitudeCommand, ControlParams, Measured, Sticks, Target, Vec3
 from loadcam.control.modes import MODE_TABLE, switch_band
+from loadcam.control.swing import SwingParams
 from loadcam.control.trajectory import TrajectorySpec, vertical_ramp, with_lead_in
 from loadcam.estimate import fallback
 from loadcam.types import Attitude
@@ -56,6 +57,33 @@ RAMP_ACCEL_M_S2 = 1.0  # how hard the height reference starts and stops a climb 
 # final. The period spans two MSP_STATUS reads, so the FC's "armed" is normally seen first.
 ARM_RETRY_S = 1.0
 ARM_TOGGLE_S = 0.15
+ADAPT_STEP = 1.01  # adapt_cable: the gains follow the identified length on this ratio grid
+JERK_H_S = 0.01  # the path's jerk (for the equilibrium swing rate) by this difference
+
+
+def _shaped_target(
+    spec: TrajectorySpec,
+    start: Vec3,
+    lead_in_s: float,
+    t: float,
+    shaper: tuple[tuple[float, float], ...],
+) -> Target:
+    """The trajectory (with its lead-in) convolved with the input shaper's impulses:
+    position, velocity and acceleration are the weighted sums of delayed copies."""
+    if len(shaper) == 1:
+        return with_lead_in(spec, start, lead_in_s, t)
+    pos = [0.0, 0.0, 0.0]
+    vel = [0.0, 0.0, 0.0]
+    acc = [0.0, 0.0, 0.0]
+    yaw = spec.yaw
+    for ti, wi in shaper:
+        tgt = with_lead_in(spec, start, lead_in_s, max(t - ti, 0.0))
+        for i in range(3):
+            pos[i] += wi * tgt.pos[i]
+            vel[i] += wi * (tgt.vel[i] if t >= ti else 0.0)
+            acc[i] += wi * (tgt.acc[i] if t >= ti else 0.0)
+        yaw = tgt.yaw
+    return Target((pos[0], pos[1], pos[2]), yaw, (vel[0], vel[1], vel[2]), (acc[0], acc[1], acc[2]))
 
 
 @dataclass(frozen=True)
@@ -64,6 +92,9 @@ class StepConfig:
     laws: ControlParams
     swing: swing.SwingParams
     estimate: fallback.EstimateParams | None = None  # camera-free fallback; None = off
+    config: Config | None = None  # to rebuild the swing parameters for another length
+    ident: pendulum.IdParams = field(default_factory=pendulum.IdParams)
+    _by_length: dict[int, SwingParams] = field(default_factory=dict, compare=False, repr=False)
 
     @classmethod
     def from_config(cls, cfg: Config) -> StepConfig:
@@ -72,7 +103,20 @@ class StepConfig:
             ControlParams.from_config(cfg.control),
             swing.SwingParams.from_config(cfg),
             fallback.EstimateParams.from_config(cfg),
+            cfg,
         )
+
+    def swing_for(self, length_m: float) -> SwingParams:
+        """The swing parameters for a cable of ``length_m`` (``control.adapt_cable``),
+        on a 1 % grid of lengths, built once each."""
+        if self.config is None:
+            return self.swing
+        k = round(math.log(length_m) / math.log(ADAPT_STEP))
+        got = self._by_length.get(k)
+        if got is None:
+            got = swing.SwingParams.from_config(self.config, ADAPT_STEP**k)
+            self._by_length[k] = got
+        return got
 
 
 @dataclass(frozen=True)
@@ -109,6 +153,11 @@ class ControllerState:
     pid: laws.ControlState = field(default_factory=laws.ControlState)
     swing_filter: swing.SwingFilter = field(default_factory=swing.SwingFilter)
     offset: swing.OffsetState = field(default_factory=swing.OffsetState)
+    damp: swing.DampState = field(default_factory=swing.DampState)  # swing_law accel
+    ident: pendulum.PendulumId = field(default_factory=pendulum.PendulumId)
+    # a setpoint step being shaped (swing_shaper): (from, to, t0_ns); applies while the
+    # setpoint is still ``to``
+    shaping: tuple[Vec3, Vec3, int] | None = None
     pose: PoseSample | None = None  # the last accepted pose
     pose_seen_ns: int = -1
     load_seen: tuple[int, int] | None = None  # (seq, rx_ns) of the last load message
@@ -145,6 +194,8 @@ class Outputs:
     command: AttitudeCommand
     swing_source: str = "none"  # vision | model | none (loadcam.estimate.fallback)
     swing_choice: fallback.Choice | None = None
+    pendulum: pendulum.PendulumEstimate | None = None  # identified in flight
+    cable_length_m: float = 0.0  # the length the swing gains use (adapt_cable)
 
 
 def _with(st: ControllerState, **changes: Any) -> ControllerState:
@@ -255,6 +306,11 @@ def controller_step(
         jump = safety.pose_jump(w.st.pose, inp.pose, c.pose_jump_m) if checked else None
         if jump is None:
             w.st = _with(w.st, pose=_with_velocity(inp.pose, w.st.pose))
+            t_pose = inp.pose.t_ns if inp.pose.t_ns is not None else inp.pose.rx_ns
+            w.st = _with(
+                w.st,
+                ident=pendulum.push_pose(w.st.ident, t_pose, inp.pose.pos[0], inp.pose.pos[1]),
+            )
         else:
             w.rejects.append("pose_jump")
     pose = w.st.pose
@@ -265,8 +321,17 @@ def controller_step(
         w.flags.add("no_attitude")
     m = _measured(w.st, inp.attitude)
 
+    # -- the pendulum identified in flight (up to the last step): a warning when the
+    #    config's cable is off, and with adapt_cable the swing gains and filter follow it
+    ident = pendulum.estimate(w.st.ident, cfg.ident)
+    if ident is not None and ident.ready:
+        if abs(ident.length_m / cfg.swing.cable_length_m - 1.0) > c.cable_warn_fraction:
+            w.flags.add("cable_mismatch")
+        if c.adapt_cable:
+            sp = cfg.swing_for(ident.length_m)
+            w.flags.add("cable_adapted")
     # -- load → pendulum filter (at capture time) → swing estimate now
-    w.st = _take_load(w, inp.load, now_ns)
+    w.st = _take_load(w, inp.load, now_ns, sp)
     # A stale *stream* (no load message at all, valid or not, for 3 frame periods: the
     # tracker is gone) is not a detection gap: the swing term goes at once, never bridged,
     # and the filter restarts with the first detection of a tracker that comes back.
@@ -308,10 +373,15 @@ def controller_step(
         if isinstance(request, ModeRequest):
             w.request(request.mode, "bus", m, pose_ok, pilot_ok)
         elif isinstance(request, SetpointRequest):
+            shaping = None
+            if sp.shaper != "none" and w.st.setpoint is not None and w.st.target is not None:
+                # shaped from where the reference is now (a step may interrupt another)
+                shaping = (w.st.target.pos, request.pos, now_ns)
             w.st = _with(
                 w.st,
                 setpoint=request.pos,
                 yaw_sp=w.st.yaw_sp if request.yaw is None else request.yaw,
+                shaping=shaping,
             )
         elif isinstance(request, TrajectoryRequest):
             w.st = _with(w.st, trajectory=request.spec)
@@ -392,6 +462,7 @@ def controller_step(
             st2,
             pid=laws.bumpless_state(cmd, m, lp, hover_from_previous=False),
             offset=swing.OffsetState(),
+            damp=swing.DampState(),
         )
     elif st2.mode == "manual" and pilot is not None:
         cmd = laws.from_sticks(pilot.sticks, lp)
@@ -402,14 +473,26 @@ def controller_step(
         )
         cmd = _slewed(fs, st2.last_cmd, lp, dt)
     else:
+        eq = swing.HOLD
         if spec.follows_trajectory and st2.trajectory is not None:
             t = (now_ns - st2.traj_t0_ns) / 1e9
-            target = with_lead_in(st2.trajectory, st2.traj_start, c.traj_lead_in_s, t)
             damp = st2.trajectory.swing_free
+            traj, start = st2.trajectory, st2.traj_start
+            shaper = swing.shaper_of(sp) if damp else ((0.0, 1.0),)
+            target = _shaped_target(traj, start, c.traj_lead_in_s, t, shaper)
+            if damp and sp.reference == "equilibrium":
+                ahead = _shaped_target(traj, start, c.traj_lead_in_s, t + JERK_H_S, shaper)
+                jerk = tuple((ahead.acc[i] - target.acc[i]) / JERK_H_S for i in range(3))
+                eq = swing.equilibrium(target.acc, (jerk[0], jerk[1], jerk[2]))
         else:
             setpoint = st2.setpoint if st2.setpoint is not None else m.pos
-            target = Target(setpoint, st2.yaw_sp)
             damp = spec.swing_damping
+            shp = st2.shaping
+            if damp and shp is not None and shp[1] == setpoint:
+                frac = swing.shaped_fraction(swing.shaper_of(sp), (now_ns - shp[2]) / 1e9)
+                a, b = shp[0], shp[1]
+                setpoint = (a[0] + frac * (b[0] - a[0]), a[1] + frac * (b[1] - a[1]), b[2])
+            target = Target(setpoint, st2.yaw_sp)
         # height changes (a take-off, a new setpoint) ramp at the climb/descent limits, so
         # the height integrator learns the hover throttle instead of winding up
         ref_d = m.pos[2] if st2.ref_d is None else st2.ref_d
@@ -425,12 +508,31 @@ def controller_step(
                 acc=(target.acc[0], target.acc[1], 0.0),
             )
         st2 = _with(st2, ref_d=ref_d)
-        offset = swing.offset_step(offset, est if damp else None, sp, dt)
         if damp and est is None:
             w.flags.add("swing_off")
-        shifted = replace(
-            target, pos=(target.pos[0] + offset.n, target.pos[1] + offset.e, target.pos[2])
-        )
+        if sp.law == "accel":
+            est_c = est
+            if est is not None and choice.source == "vision" and sp.estimator == "kalman":
+                # lead_s further through the filter (a camera-free estimate is used as is)
+                est_c = swing.predict(st2.swing_filter, now_ns, sp) or est
+            damp_st, (a_sn, a_se) = swing.accel_step(st2.damp, est_c if damp else None, sp, dt, eq)
+            st2 = _with(st2, damp=damp_st)
+            shifted = replace(
+                target, acc=(target.acc[0] + a_sn, target.acc[1] + a_se, target.acc[2])
+            )
+        else:
+            if eq is not swing.HOLD and est is not None:
+                est = replace(
+                    est,
+                    angle_n=est.angle_n - eq.angle_n,
+                    angle_e=est.angle_e - eq.angle_e,
+                    rate_n=est.rate_n - eq.rate_n,
+                    rate_e=est.rate_e - eq.rate_e,
+                )
+            offset = swing.offset_step(offset, est if damp else None, sp, dt)
+            shifted = replace(
+                target, pos=(target.pos[0] + offset.n, target.pos[1] + offset.e, target.pos[2])
+            )
         ramping = ref_d != target_d
         pid, cmd = laws.step(st2.pid, shifted, m, lp, dt, (False, False, ramping))
         st2 = _with(st2, pid=pid, target=target)
@@ -461,6 +563,8 @@ def controller_step(
         command=cmd,
         swing_source=choice.source,
         swing_choice=choice,
+        pendulum=ident,
+        cable_length_m=sp.cable_length_m,
     )
     return st2, out
 
@@ -517,8 +621,10 @@ def _with_velocity(new: PoseSample, last: PoseSample | None) -> PoseSample:
     return replace(new, vel=(vel[0], vel[1], vel[2]))
 
 
-def _take_load(w: _Step, load: LoadSample | None, now_ns: int) -> ControllerState:
-    st, sp = w.st, w.cfg.swing
+def _take_load(
+    w: _Step, load: LoadSample | None, now_ns: int, sp: swing.SwingParams
+) -> ControllerState:
+    st = w.st
     if load is None or (load.seq, load.rx_ns) == st.load_seen:
         return st
     st = _with(st, load_seen=(load.seq, load.rx_ns))
@@ -534,11 +640,17 @@ def _take_load(w: _Step, load: LoadSample | None, now_ns: int) -> ControllerStat
         w.rejects.append("load_clock")
         t_cap = load.rx_ns
     st = _with(st, load_valid_ns=load.rx_ns, load_angles=angles, load_capture_ns=t_cap)
+    reason = None
     if sp.estimator == "kalman":
         flt, reason = swing.measure(st.swing_filter, t_cap, angles[0], angles[1], sp)
         if reason:
             w.rejects.append(f"load_{reason}")
         st = _with(st, swing_filter=flt)
+    if reason is None:  # what the filter refused (a false blob) would mislead the fit too
+        ident = pendulum.update(
+            st.ident, t_cap, angles[0], angles[1], w.cfg.ident, w.cfg.swing.cable_length_m
+        )
+        st = _with(st, ident=ident)
     return st
 
 

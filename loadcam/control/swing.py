@@ -44,7 +44,7 @@ import math
 from dataclasses import dataclass, field, replace
 
 from loadcam.config import Config
-from loadcam.control.laws import G, clamp
+from loadcam.control.laws import G, Vec3, clamp
 
 RATE_LEAD_LOOP = 1.4  # default k_psl * tau in units of 1/omega_n = 1/sqrt(kp_xy)
 ANGLE_FULL_RATIO = 2.6  # full angle gain while omega <= this * omega_n
@@ -68,15 +68,34 @@ class SwingParams:
     load_timeout_s: float
     gate_sigma: float = 0.0
     stream_timeout_s: float = math.inf  # no load message at all for this long: no estimate
+    mass_ratio: float = 0.0  # mu = load / vehicle without the load
+    law: str = "offset"  # "offset" (eq 7.34 setpoint offset) | "accel" (pole placement)
+    k_angle: float = 0.0  # accel law: m/s^2 per rad of swing
+    k_rate: float = 0.0  # accel law: m/s^2 per rad/s of swing rate
+    lead_s: float = 0.0  # the damping acts on the swing predicted this far past now
+    reference: str = "absolute"  # damp the whole angle, or about the path's "equilibrium"
+    shaper: str = "none"  # "none" | "zv" | "zvd": setpoint changes and trajectories
+    damping_ratio: float = 0.0  # accel law: the pendulum mode's closed-loop damping
+
+    @property
+    def effective_length_m(self) -> float:
+        """The pendulum driven by the thrust tilt: ``L / (1 + mu)`` (module doc)."""
+        return self.cable_length_m / (1.0 + self.mass_ratio)
 
     @property
     def omega(self) -> float:
-        return math.sqrt(G / self.cable_length_m)
+        return math.sqrt(G / self.effective_length_m)
 
     @classmethod
-    def from_config(cls, cfg: Config) -> SwingParams:
-        c, length = cfg.control, cfg.load.cable_length_m
+    def from_config(cls, cfg: Config, cable_length_m: float | None = None) -> SwingParams:
+        """The parameters for ``cfg``; ``cable_length_m`` overrides ``load.cable_length_m``
+        (the length identified in flight, with ``control.adapt_cable``)."""
+        c = cfg.control
+        length = cfg.load.cable_length_m if cable_length_m is None else cable_length_m
         gain, rate_gain_s = scaled_gains(c.swing_gain, c.swing_rate_gain_s, length, c.kp_xy_per_s2)
+        mu = mass_ratio(cfg)
+        zeta = c.swing_damping_ratio
+        acc = accel_gains(length, mu, c.kp_xy_per_s2, c.kd_xy_per_s, zeta)
         return cls(
             cable_length_m=length,
             gain=gain,
@@ -90,7 +109,68 @@ class SwingParams:
             load_timeout_s=c.load_timeout_s or FRAMES_STALE / cfg.camera.fps,
             gate_sigma=c.swing_gate_sigma,
             stream_timeout_s=c.load_stream_timeout_s or FRAMES_STALE / cfg.camera.fps,
+            mass_ratio=mu,
+            law=c.swing_law,
+            k_angle=acc.k_angle * c.swing_accel_scale,
+            k_rate=acc.k_rate * c.swing_accel_scale,
+            lead_s=c.swing_lead_s,
+            reference=c.swing_reference,
+            shaper=c.swing_shaper,
+            damping_ratio=acc.zeta_pendulum,
         )
+
+
+def mass_ratio(cfg: Config) -> float:
+    """``mu`` = load mass / vehicle mass (``control.mass_kg`` is the vehicle with its load)."""
+    vehicle = cfg.control.mass_kg - cfg.load.mass_kg
+    return cfg.load.mass_kg / vehicle if vehicle > 0 else 0.0
+
+
+@dataclass(frozen=True)
+class AccelGains:
+    k_angle: float  # m/s^2 (commanded) per rad of swing
+    k_rate: float  # m/s^2 per rad/s
+    zeta_position: float  # the damping ratio left to the position mode
+    w_position: float  # its frequency, rad/s
+    w_pendulum: float  # the pendulum mode's frequency, rad/s
+    zeta_pendulum: float = 0.0  # its damping ratio (below the request when clamped)
+
+
+def accel_gains(
+    length_m: float, mu: float, kp: float, kd: float, zeta: float, zeta_min: float = 0.3
+) -> AccelGains:
+    """Swing feedback at the acceleration level, placed on the vehicle + pendulum model.
+
+    Per axis, with the commanded acceleration ``a`` (the thrust tilt, ``g tan(tilt)``) the
+    thrust that holds vehicle and load gives the vehicle ``(1 + mu) a + mu g theta`` and the
+    load ``theta'' = -(1 + mu) (g/L) theta - (1 + mu) a / L``. With the position PID's
+    ``a = -kp x - kd v`` plus ``k_angle theta + k_rate theta'`` the closed loop is
+
+        s^4 + (kd' + kr'/L) s^3 + (w'^2 + kp' + ka'/L) s^2 + kd' w0^2 s + kp' w0^2
+
+    (primes: times ``1 + mu``; ``w0^2 = g/L``, ``w'^2 = (1 + mu) g/L``). The last two
+    coefficients do not depend on the swing gains: the product of the two modes' frequencies
+    and the sum of their damping are fixed by the position loop. The pendulum mode keeps its
+    frequency ``w'`` and gets damping ``zeta``; the position mode gets what is left
+    (not below ``zeta_min``: then the pendulum's damping is lowered instead)."""
+    if zeta <= 0:
+        return AccelGains(0.0, 0.0, kd / (2 * math.sqrt(max(kp, 1e-9))), math.sqrt(kp), 0.0, 0.0)
+    k = 1.0 + mu
+    w0sq = G / length_m
+    wp = math.sqrt(k * w0sq)
+    kp1, kd1 = k * kp, k * kd
+    w2 = wp
+    w1 = math.sqrt(kp1 * w0sq) / w2
+    # 2 w1 w2 (z1 w2 + z2 w1) = kd' w0^2
+    budget = kd1 * w0sq / (2 * w1 * w2)
+    z2 = zeta
+    z1 = (budget - z2 * w1) / w2
+    if z1 < zeta_min:
+        z1 = zeta_min
+        z2 = max((budget - z1 * w2) / w1, 0.0)
+    kr1 = length_m * (2 * z1 * w1 + 2 * z2 * w2 - kd1)
+    ka1 = length_m * (w1 * w1 + w2 * w2 + 4 * z1 * z2 * w1 * w2 - wp * wp - kp1)
+    return AccelGains(ka1 / k, kr1 / k, z1, w1, w2, z2)
 
 
 def scaled_gains(
@@ -154,7 +234,7 @@ def _predict(f: AxisFilter, dt: float, accel: float, p: SwingParams) -> AxisFilt
         return f
     w = p.omega
     c, s = math.cos(w * dt), math.sin(w * dt)
-    u = -accel / p.cable_length_m
+    u = -accel / p.effective_length_m
     angle = c * f.angle + s / w * f.rate + (1.0 - c) / (w * w) * u
     rate = -w * s * f.angle + c * f.rate + s / w * u
     # P' = F P F^T + Q, F = [[c, s/w], [-w s, c]]
@@ -317,3 +397,110 @@ def offset_step(
             tn, te = tn * p.max_offset_m / mag, te * p.max_offset_m / mag
     alpha = 1.0 if p.filter_s <= 0 else clamp(dt / (p.filter_s + dt), 0.0, 1.0)
     return OffsetState(state.n + alpha * (tn - state.n), state.e + alpha * (te - state.e))
+
+
+# --------------------------------------------------------------------------- accel law
+
+
+@dataclass(frozen=True)
+class Equilibrium:
+    """The swing a load carried along the reference path has (rad, rad/s): it leans against
+    the path's acceleration, ``tan(angle) = -a / g``. Zero while holding a point."""
+
+    angle_n: float = 0.0
+    angle_e: float = 0.0
+    rate_n: float = 0.0
+    rate_e: float = 0.0
+
+
+HOLD = Equilibrium()
+
+
+def equilibrium(acc: Vec3, jerk: Vec3) -> Equilibrium:
+    """The lean for a path acceleration ``acc`` and its rate for the jerk (NED)."""
+    an, ae = acc[0], acc[1]
+    cn, ce = 1.0 / (1.0 + (an / G) ** 2), 1.0 / (1.0 + (ae / G) ** 2)
+    return Equilibrium(-math.atan(an / G), -math.atan(ae / G), -cn * jerk[0] / G, -ce * jerk[1] / G)
+
+
+@dataclass(frozen=True)
+class DampState:
+    """The acceleration law's output fades in and out over ``swing_filter_s`` (so switching
+    the damping on or off never steps the command): ``engage`` in 0..1 and the last term."""
+
+    engage: float = 0.0
+    a_n: float = 0.0
+    a_e: float = 0.0
+
+
+def accel_step(
+    state: DampState,
+    est: SwingEstimate | None,
+    p: SwingParams,
+    dt: float,
+    eq: Equilibrium = HOLD,
+) -> tuple[DampState, tuple[float, float]]:
+    """The swing feedback at the acceleration level (:func:`accel_gains`): ``k_angle
+    (angle - eq) + k_rate (rate - eq rate)`` per axis, NED m/s^2, added to the position
+    loop's acceleration command. No estimate: the last term fades out."""
+    fade = 1.0 if p.filter_s <= 0 else clamp(dt / p.filter_s, 0.0, 1.0)
+    if est is None:
+        engage = max(state.engage - fade, 0.0)
+        a_n, a_e = state.a_n, state.a_e
+    else:
+        engage = min(state.engage + fade, 1.0)
+        a_n = p.k_angle * (est.angle_n - eq.angle_n) + p.k_rate * (est.rate_n - eq.rate_n)
+        a_e = p.k_angle * (est.angle_e - eq.angle_e) + p.k_rate * (est.rate_e - eq.rate_e)
+    new = DampState(engage, a_n, a_e)
+    return new, (engage * a_n, engage * a_e)
+
+
+def predict(flt: SwingFilter, now_ns: int, p: SwingParams) -> SwingEstimate | None:
+    """:func:`estimate` predicted ``lead_s`` further (the attitude loop's lag: the command
+    acts that much later), the acceleration held at its last value."""
+    est = estimate(flt, now_ns, p)
+    if est is None or p.lead_s <= 0:
+        return est
+    n, e = _propagate(flt, max(now_ns, flt.t_ns) + round(p.lead_s * 1e9), p)
+    assert n is not None and e is not None
+    return SwingEstimate(n.angle, e.angle, n.rate, e.rate, est.age_s, est.bridged)
+
+
+# --------------------------------------------------------------------------- input shaping
+
+SHAPERS = ("none", "zv", "zvd")
+
+
+def shaper_impulses(kind: str, omega: float, zeta: float) -> tuple[tuple[float, float], ...]:
+    """(time s, weight) of a ZV or ZVD input shaper for a mode of natural frequency
+    ``omega`` and damping ``zeta`` (Singer and Seering 1990); the weights sum to 1.
+    ``none``: one impulse at 0. ZVD keeps the residual under 5 % for a frequency up to
+    about 10 % off (a cable length 20 % off); ZV is shorter but keeps it only to ~3 %."""
+    if kind == "none" or omega <= 0:
+        return ((0.0, 1.0),)
+    z = clamp(zeta, 0.0, 0.9)
+    root = math.sqrt(1.0 - z * z)
+    k = math.exp(-z * math.pi / root)
+    half = math.pi / (omega * root)  # half the damped period
+    if kind == "zv":
+        return ((0.0, 1.0 / (1.0 + k)), (half, k / (1.0 + k)))
+    if kind == "zvd":
+        d = (1.0 + k) ** 2
+        return ((0.0, 1.0 / d), (half, 2.0 * k / d), (2.0 * half, k * k / d))
+    raise ValueError(f"shaper must be one of {', '.join(SHAPERS)}, got {kind!r}")
+
+
+def shaper_of(p: SwingParams) -> tuple[tuple[float, float], ...]:
+    """The shaper for the mode the setpoint excites: the pendulum under the damping law
+    (accel: its closed-loop frequency and damping), else the free pendulum."""
+    if p.law == "accel" and p.damping_ratio > 0:
+        return shaper_impulses(p.shaper, p.omega, p.damping_ratio)
+    return shaper_impulses(p.shaper, p.omega, 0.0)
+
+
+def shaped_fraction(impulses: tuple[tuple[float, float], ...], t_s: float) -> float:
+    """How much of a setpoint step the shaped reference has made at ``t_s`` after it
+    (exactly 1 from the last impulse on)."""
+    if t_s >= impulses[-1][0]:
+        return 1.0
+    return sum(w for ti, w in impulses if ti <= t_s)

@@ -76,6 +76,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--cable-length", type=float, metavar="M", help="override load.cable_length_m"
     )
+    parser.add_argument(
+        "--cable-error",
+        type=float,
+        metavar="F",
+        help="fly a cable (1 + F) times as long as the config says (sim.cable_length_m): "
+        "-0.2 = the config is 25 %% too long",
+    )
     parser.add_argument("--settle-s", type=float, metavar="S", help="hover before the manoeuvre")
     parser.add_argument(
         "--after-s", type=float, metavar="S", help="hold after the manoeuvre (>= 5 s)"
@@ -116,6 +123,14 @@ def config_from_args(args: argparse.Namespace) -> Config:
             cfg = replace_section(cfg, "load", {"cable_length_m": args.cable_length})
         except ConfigError as exc:
             raise CliError(f"--cable-length: {exc}") from exc
+    if args.cable_error is not None:
+        if not -0.9 <= args.cable_error <= 5.0:
+            raise CliError(f"--cable-error must be in -0.9..5, got {args.cable_error}")
+        true_m = cfg.load.cable_length_m * (1.0 + args.cable_error)
+        try:
+            cfg = replace_section(cfg, "sim", {"cable_length_m": true_m})
+        except ConfigError as exc:
+            raise CliError(f"--cable-error: {exc}") from exc
     return cfg
 
 

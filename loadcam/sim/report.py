@@ -337,6 +337,13 @@ def scenario_figures(out_dir: Path) -> dict[str, Any]:
     )
     figures["slack_s"] = float(np.sum(truth["slack"][airborne] > 0.5) * dt)
     figures["cable_length_m"] = meta["cable_length_m"]
+    true_m = meta.get("true_cable_length_m") or meta["cable_length_m"]
+    figures["true_cable_length_m"] = true_m
+    pend = meta.get("pendulum_id")
+    if pend is None and (out_dir / "blackbox").is_dir():
+        pend = _pendulum_from_blackbox(read_blackbox(out_dir / "blackbox"))
+    if pend:
+        figures.update(pendulum_figures(pend, true_m, meta["t_release_ns"]))
     if "driver" not in meta and "lag_ms" in truth:  # real time: how well it kept up
         lag = truth["lag_ms"][airborne]
         figures["sim_max_lag_ms"] = float(np.max(lag)) if len(lag) else None
@@ -350,6 +357,51 @@ def scenario_figures(out_dir: Path) -> dict[str, Any]:
             )
         )
     return figures
+
+
+def _pendulum_from_blackbox(rows: Sequence[Mapping[str, str]]) -> list[list[Any]]:
+    out: list[list[Any]] = []
+    for r in rows:
+        if r.get("pend_length_m"):
+            out.append(
+                [
+                    float(r["t_ns"]),
+                    float(r["pend_length_m"]),
+                    float(r.get("pend_length_sd_m") or "nan"),
+                    float(r.get("pend_damping") or "nan"),
+                    r.get("pend_ready") == "1",
+                ]
+            )
+    return out
+
+
+def pendulum_figures(
+    rows: Sequence[Sequence[Any]], true_length_m: float, t_release_ns: float
+) -> dict[str, Any]:
+    """The controller's identified pendulum against the simulated cable: the last
+    estimate, its error, when it was first ready and from when on it stayed within 5 %."""
+    use = [r for r in rows if r[0] >= t_release_ns]
+    if not use:
+        return {}
+    last = use[-1]
+    err = [abs(r[1] / true_length_m - 1.0) for r in use]
+    ready = [r for r in use if r[4]]
+    within = None
+    for i in range(len(use) - 1, -1, -1):
+        if err[i] > 0.05 or not use[i][4]:
+            within = (use[i + 1][0] - t_release_ns) / 1e9 if i + 1 < len(use) else None
+            break
+    else:
+        within = (use[0][0] - t_release_ns) / 1e9
+    return {
+        "pendulum_length_m": float(last[1]),
+        "pendulum_length_sd_m": float(last[2]),
+        "pendulum_damping": float(last[3]),
+        "pendulum_ready": bool(last[4]),
+        "pendulum_error": float(err[-1]),
+        "pendulum_first_ready_s": (ready[0][0] - t_release_ns) / 1e9 if ready else None,
+        "pendulum_within_5pct_from_s": within,
+    }
 
 
 def comparisons(
@@ -432,6 +484,15 @@ def format_report(report: Mapping[str, Any]) -> str:
             f"FDM {_fmt(f.get('fdm_hz'), ' Hz')}, longest gap {_fmt(f.get('max_fdm_gap_ms'), ' ms')}, "
             f"world paused {f.get('world_pauses')}x ({_fmt(f.get('world_paused_s'), ' s')})"
         )
+    for name, f in report.get("scenarios", {}).items():
+        if f.get("pendulum_length_m") is not None:
+            lines.append(
+                f"  {name}: pendulum identified L = {f['pendulum_length_m']:.3f} "
+                f"± {f['pendulum_length_sd_m']:.3f} m (cable {f['true_cable_length_m']:g} m, "
+                f"config {f['cable_length_m']:g} m: error {f['pendulum_error']:.1%}), damping "
+                f"{f['pendulum_damping']:.3f}, first ready {_fmt(f['pendulum_first_ready_s'], ' s')}"
+                f" after release, within 5 % from {_fmt(f['pendulum_within_5pct_from_s'], ' s')}"
+            )
     for name, c in report.get("comparisons", {}).items():
         lines.append(
             f"{name}: residual swing with/without swing-free = {_fmt(c.get('residual_swing_ratio'))}, "
@@ -523,42 +584,38 @@ def describe_outputs(report: Mapping[str, Any], command: str = "loadcam") -> str
 
 
 def targets(report: Mapping[str, Any]) -> list[dict[str, Any]]:
-    """The brief's targets checked against the measured figures (only those measurable)."""
+    """Issue 12's targets checked against the measured figures (only those measurable):
+    step residual ratio <= 0.10 (<= 0.15 with the cable length off), swing settling
+    <= 3 s, figure-of-eight RMS swing ratio <= 0.35, the identified length within 5 %."""
     out: list[dict[str, Any]] = []
     sc = report.get("scenarios", {})
     comp = report.get("comparisons", {})
+    wrong = any(
+        abs((f.get("true_cable_length_m") or 0) / (f.get("cable_length_m") or 1) - 1) > 1e-6
+        for f in sc.values()
+        if f.get("true_cable_length_m")
+    )
+    limit = 0.15 if wrong else 0.10
+
+    def add(name: str, value: Any, want: str, met: bool, unit: str = "") -> None:
+        row = {"name": name, "value": value, "want": want, "met": met}
+        out.append({**row, "unit": unit} if unit else row)
+
     ratio = comp.get("step", {}).get("residual_swing_ratio")
     if ratio is not None:
-        out.append(
-            {
-                "name": "step residual swing ratio",
-                "value": round(ratio, 3),
-                "want": "<= 0.2",
-                "met": ratio <= 0.2,
-            }
-        )
+        add("step residual swing ratio", round(ratio, 3), f"<= {limit:g}", ratio <= limit)
     step = sc.get("step")
     if step is not None:
         s = step.get("settling_s")
-        out.append(
-            {
-                "name": "step swing settling",
-                "value": s,
-                "unit": " s",
-                "want": "<= 6 s",
-                "met": s is not None and s <= 6.0,
-            }
-        )
+        add("step swing settling", s, "<= 3 s", s is not None and s <= 3.0, " s")
     r8 = comp.get("figure8", {}).get("rms_swing_ratio")
     if r8 is not None:
-        out.append(
-            {
-                "name": "figure8 RMS swing ratio",
-                "value": round(r8, 3),
-                "want": "<= 0.5",
-                "met": r8 <= 0.5,
-            }
-        )
+        lim8 = 0.15 if wrong else 0.35
+        add("figure8 RMS swing ratio", round(r8, 3), f"<= {lim8:g}", r8 <= lim8)
+    for name, f in sc.items():
+        err = f.get("pendulum_error")
+        if err is not None:
+            add(f"{name} identified cable length error", round(err, 3), "<= 0.05", err <= 0.05)
     return out
 
 

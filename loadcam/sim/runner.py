@@ -197,6 +197,7 @@ def run_meta(scenario: Scenario, cfg: Config, world: World, **extra: Any) -> dic
         "swing_free": scenario.swing_free,
         "description": scenario.description,
         "cable_length_m": cfg.load.cable_length_m,
+        "true_cable_length_m": world.params.cable_length_m,
         "load_mass_kg": world.params.load_mass_kg,
         "vehicle_mass_kg": world.params.vehicle_mass_kg,
         "period_s": world.params.pendulum_period_s,

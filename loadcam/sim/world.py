@@ -86,7 +86,7 @@ def params_from_config(cfg: Config) -> ph.PhysicsParams:
     return ph.PhysicsParams(
         vehicle_mass_kg=vehicle_kg,
         load_mass_kg=load_kg,
-        cable_length_m=cfg.load.cable_length_m,
+        cable_length_m=true_cable_length_m(cfg),
         max_angle_rad=math.radians(cfg.control.max_angle_deg),
         max_yaw_rate_rad_s=math.radians(cfg.control.max_yaw_rate_deg_s),
         hover_throttle_us=cfg.control.hover_throttle_us,
@@ -105,11 +105,16 @@ def params_from_config(cfg: Config) -> ph.PhysicsParams:
     )
 
 
+def true_cable_length_m(cfg: Config) -> float:
+    """The simulated cable: ``sim.cable_length_m``, or the configured one when that is 0."""
+    return cfg.sim.cable_length_m or cfg.load.cable_length_m
+
+
 def start_position(cfg: Config) -> tuple[float, float, float]:
     """``sim.start_ned_m``, raised when the load would hang lower than
     ``sim.min_load_height_m`` (long cables)."""
     n, e, d = cfg.sim.start_ned_m
-    lowest = -(cfg.load.cable_length_m + cfg.sim.min_load_height_m)
+    lowest = -(max(true_cable_length_m(cfg), cfg.load.cable_length_m) + cfg.sim.min_load_height_m)
     return n, e, min(d, lowest)
 
 

@@ -70,6 +70,16 @@ WIRE_CASES: list[tuple[str, dict[str, Any]]] = [
               "area_px": 2388.0, "confidence": 0.8731, "load_ned_m": [0.225177, 0.127717, 0.965911],
               "swing_rad": [0.131461, 0.229033], "latency_ms": 5.0, "reason": "ok",
               "attitude_stale": False, "roi": True, "gimbal_rad": [0.0, 0.0]}),
+    # issue 12: the pendulum identified in flight (the cases above write it as null)
+    ("control/state", {"mode": "swing_free_loiter", "armed": True, "setpoint_ned_m": [0.0, 0.0, -1.8],
+                       "rc_us": {"roll": 1500, "pitch": 1500, "yaw": 1500, "throttle": 1360,
+                                 "aux": {"5": 1800}},
+                       "flags": ["cable_mismatch"], "swing": None, "swing_offset_m": [0.0, 0.0],
+                       "swing_source": "vision", "events": [], "last_event": "",
+                       "pose_ned_m": [0.0, 0.0, -1.8], "fc_armed": True,
+                       "pendulum": {"length_m": 0.812, "length_sd_m": 0.004, "damping_ratio": 0.01,
+                                    "swing_s": 11.5, "ready": True, "config_length_m": 1.0,
+                                    "used_length_m": 1.0}}),
 ]  # fmt: skip
 
 

@@ -152,6 +152,7 @@ blackbox:
   keep_files: 20  # [1..10000] rotated logs kept (oldest deleted)
 sim:
   physics_hz: 500.0  # [100.0..5000.0] simulator RK4 step rate
+  cable_length_m: 0.0  # [0.0..50.0] the simulated cable's true length; 0 = load.cable_length_m (set it to fly with a wrong config)
   start_ned_m: [0.0, 0.0, -1.8]  # [-1000.0..0.0] vehicle start, NED
   min_load_height_m: 0.5  # [0.0..100.0] start higher if the load would hang lower than this
   gear_height_m: 0.15  # [0.01..5.0] attachment point height when the vehicle stands landed

@@ -39,6 +39,7 @@ from typing import Any
 from loadcam.config import Config, ConfigError, load_config, replace_section
 from loadcam.errors import CliError
 from loadcam.output import command_prefix, write_report_json
+from loadcam.sim import runner, sweep
 from loadcam.sim.sitl import flight_summary
 
 
@@ -94,6 +95,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="the flight controller that flies: sim (loadcam's angle-mode model, default) or "
         "betaflight-sitl[:PATH] (the real firmware's SITL build: PATH or "
         "$LOADCAM_BETAFLIGHT_SITL; real time only; loadcam/sim/sitl.py)",
+    )
+    parser.add_argument(
+        "--sweep",
+        metavar="AXES",
+        help="sweep the step and figure-of-eight pairs over all or some of cable, error, "
+        "mass, latency, fps, gust (loadcam/sim/sweep.py); writes OUT/sweep.csv, .md, .png",
     )
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument(
@@ -282,6 +289,8 @@ def run(args: argparse.Namespace) -> int:
             "--fc betaflight-sitl runs in real time only (the firmware keeps its own clock)"
         )
     out = Path(args.out)
+    if args.sweep:
+        return _run_sweep(args, cfg, out)
     if not args.recompute:
         try:
             out.mkdir(parents=True, exist_ok=True)
@@ -329,4 +338,35 @@ def run(args: argparse.Namespace) -> int:
     print(report.describe_outputs(rep, command_prefix()))
     if args.report_json:
         write_report_json(args.report_json, rep)
+    return 0
+
+
+def _run_sweep(args: argparse.Namespace, cfg: Config, out: Path) -> int:
+    try:
+        axes = sweep.axes_list(args.sweep)
+    except ValueError as exc:
+        raise CliError(str(exc)) from exc
+
+    def point(point_cfg: Config, folder: Path) -> dict[str, Any]:
+        return run_many(
+            point_cfg,
+            list(sweep.SCENARIOS),
+            folder,
+            settle_s=args.settle_s,
+            after_s=args.after_s,
+            plots=False,
+            fast=args.fast,
+            vision=args.vision,
+        )
+
+    try:
+        rows = sweep.run_sweep(cfg, axes, out, point, plots=not args.no_plots)
+    except runner.SimError as exc:
+        print(f"loadcam sim: {exc}", file=sys.stderr)
+        return 1
+    print(sweep.markdown(rows), end="")
+    print(
+        f"wrote {out / 'sweep.csv'}, {out / 'sweep.md'}"
+        + ("" if args.no_plots else f", {out / 'sweep.png'}")
+    )
     return 0

@@ -59,6 +59,8 @@ def recording(tmp_path: Path) -> Path:
             armed=True,
             setpoint_ned_m=[0, 0, -1.8],
             rc_us={"roll": 1500, "pitch": 1480, "yaw": 1500, "throttle": 1360},
+            flags=["cable_mismatch"],
+            pendulum={"length_m": 0.812, "length_sd_m": 0.01, "ready": True},
         ),
         "this line is not JSON",
         json.dumps({"key": "loadcam/Bad Id/load", "t_rx_ns": 1, "msg": {}}),
@@ -86,6 +88,7 @@ def test_table_from_a_recorded_stream(recording: Path):
     assert "29.7" in d1 and "11.0/31.5" in d1 and "running" in d1
     assert "swing_free_loiter*" in d1  # armed
     assert "R1500 P1480 Y1500 T1360" in d1
+    assert "!0.81" in d1  # the identified cable, off the config (flag cable_mismatch)
     assert "STALE" not in d1 and "0.0s ago" in d1
     # d2 was last heard 8 s before the end of the stream.
     assert "nothing" in d2 and "STALE 8s" in d2

@@ -8,8 +8,9 @@ Subscribes to ``loadcam/*/**`` (or ``loadcam/ID/**``) and keeps, per vehicle, th
 message of each topic (:class:`Fleet`, fed in the caller's thread from the bus queue). The
 table (:func:`render_table`, plain text; redrawn twice a second with ANSI clear-screen on a
 terminal, printed once a second otherwise) shows the detection state, swing angles (deg),
-load vector (m), tracker fps and latency, the controller's mode and RC output, and
-``STALE`` when a vehicle has gone quiet for longer than 3 status periods.
+load vector (m), tracker fps and latency, the controller's mode and RC output, the cable
+length it identified in flight (``~`` still settling, ``!`` off the config by more than
+``control.cable_warn_fraction``), and ``STALE`` when a vehicle has gone quiet for longer than 3 status periods.
 
 ``--json`` prints one line per message instead of the table; ``--record DIR`` writes every
 message received to ``DIR/monitor-<time>.jsonl`` as ``{"key", "t_rx_ns", "msg"}`` (binary
@@ -123,6 +124,7 @@ COLUMNS = (
     ("track", 11),
     ("mode", 21),
     ("rc us", 24),
+    ("cable id m", 12),
     ("heard", 12),
 )
 
@@ -157,8 +159,20 @@ def vehicle_row(view: VehicleView, now_ns: int, stale_after_s: float = STALE_AFT
         str(track.get("state", "-")),
         str(mode),
         _rc(state.get("rc_us")),
+        _pendulum(state),
         heard,
     ]
+
+
+def _pendulum(state: dict[str, Any]) -> str:
+    """The cable length the controller identified in flight: ``1.02`` settled, ``~1.02``
+    still settling, ``!0.81`` off the configured length (flag ``cable_mismatch``)."""
+    pend = state.get("pendulum")
+    if not isinstance(pend, dict) or not isinstance(pend.get("length_m"), int | float):
+        return "-"
+    mark = "!" if "cable_mismatch" in (state.get("flags") or ()) else ""
+    mark += "" if pend.get("ready") else "~"
+    return f"{mark}{pend['length_m']:.2f}"
 
 
 def render_table(

@@ -64,9 +64,9 @@ control:
   max_throttle_us: 1900.0  # [1000.0..2100.0] highest throttle sent
   mass_kg: 0.84  # [0.01..100.0] vehicle with the load attached
   rcmap: "AETR"  # the FC's channel order for SET_RAW_RC (letters A E T R)
-  kp_xy_per_s2: 1.5  # [0.0..50.0] eq 4.13 horizontal P: m/s^2 per m
+  kp_xy_per_s2: 2.0  # [0.0..50.0] eq 4.13 horizontal P: m/s^2 per m
   ki_xy_per_s3: 0.15  # [0.0..50.0] eq 4.13 horizontal I: m/s^2 per m.s
-  kd_xy_per_s: 2.0  # [0.0..50.0] eq 4.13 horizontal D: m/s^2 per m/s
+  kd_xy_per_s: 2.5  # [0.0..50.0] eq 4.13 horizontal D: m/s^2 per m/s
   kp_z_per_s2: 2.0  # [0.0..50.0] eq 4.13 vertical P
   ki_z_per_s3: 0.4  # [0.0..50.0] eq 4.13 vertical I (learns hover throttle)
   kd_z_per_s: 2.5  # [0.0..50.0] eq 4.13 vertical D
@@ -90,12 +90,12 @@ control:
   swing_meas_noise_rad: 0.02  # [0.0001..1.0] load angle measurement noise
   swing_process_noise: 2.0  # [0.0..1000.0] swing accel noise, rad^2/s^3
   swing_gate_sigma: 6.0  # [0.0..100.0] refuse a load angle this many sigma off the filter; 0 = off
-  swing_law: "offset"  # [accel | offset] accel: swing feedback on the acceleration command, placed on the vehicle + pendulum model (swing_damping_ratio); offset: eq 7.34 setpoint offset (swing_gain)
-  swing_damping_ratio: 0.5  # [0.0..1.0] accel law: closed-loop damping ratio of the pendulum mode
+  swing_law: "accel"  # [accel | offset] accel: swing feedback on the acceleration command, placed on the vehicle + pendulum model (swing_damping_ratio); offset: eq 7.34 setpoint offset (swing_gain)
+  swing_damping_ratio: 0.3  # [0.0..1.0] accel law: closed-loop damping ratio of the pendulum mode
   swing_accel_scale: 1.0  # [0.0..3.0] accel law: scale on the placed swing gains (1 = as placed)
-  swing_lead_s: 0.0  # [0.0..0.5] accel law: damp the swing predicted this far ahead (the attitude loop's lag)
+  swing_lead_s: 0.1  # [0.0..0.5] accel law: damp the swing predicted this far ahead (the attitude loop's lag)
   swing_reference: "absolute"  # [absolute | equilibrium] damp the whole swing angle, or the swing about the lean the path's acceleration needs (trajectories)
-  swing_shaper: "none"  # [none | zv | zvd] input shaping of setpoint steps and trajectories in the swing-free modes
+  swing_shaper: "zvd"  # [none | zv | zvd] input shaping of setpoint steps and trajectories in the swing-free modes
   adapt_cable: false  # the swing gains follow the cable length identified in flight
   cable_warn_fraction: 0.1  # [0.01..1.0] warn (flag cable_mismatch) when the identified length is this far from load.cable_length_m
   load_timeout_s: 0.0  # [0.0..5.0] load stale after; 0 = 3 camera frames

@@ -255,10 +255,11 @@ class ControlConfig:
     mass_kg: float = key(0.84, lo=0.01, hi=100.0, doc="vehicle with the load attached")
     rcmap: str = key("AETR", doc="the FC's channel order for SET_RAW_RC (letters A E T R)")
     # --- position PID with dynamic inversion (eqs 4.13-4.22); defaults: closed loop
-    # s^2 + kd s + kp with wn ~ 1.2 rad/s, zeta ~ 0.8 (the thesis' ~4 s settling)
-    kp_xy_per_s2: float = key(1.5, lo=0.0, hi=50.0, doc="eq 4.13 horizontal P: m/s^2 per m")
+    # s^2 + kd s + kp with wn ~ 1.4 rad/s, zeta ~ 0.9 (faster than the thesis' ~4 s settling:
+    # the swing law's two modes share the loop's damping, docs/control.md, issue 12)
+    kp_xy_per_s2: float = key(2.0, lo=0.0, hi=50.0, doc="eq 4.13 horizontal P: m/s^2 per m")
     ki_xy_per_s3: float = key(0.15, lo=0.0, hi=50.0, doc="eq 4.13 horizontal I: m/s^2 per m.s")
-    kd_xy_per_s: float = key(2.0, lo=0.0, hi=50.0, doc="eq 4.13 horizontal D: m/s^2 per m/s")
+    kd_xy_per_s: float = key(2.5, lo=0.0, hi=50.0, doc="eq 4.13 horizontal D: m/s^2 per m/s")
     kp_z_per_s2: float = key(2.0, lo=0.0, hi=50.0, doc="eq 4.13 vertical P")
     ki_z_per_s3: float = key(0.4, lo=0.0, hi=50.0, doc="eq 4.13 vertical I (learns hover throttle)")
     kd_z_per_s: float = key(2.5, lo=0.0, hi=50.0, doc="eq 4.13 vertical D")
@@ -308,19 +309,19 @@ class ControlConfig:
         6.0, lo=0.0, hi=100.0, doc="refuse a load angle this many sigma off the filter; 0 = off"
     )
     swing_law: str = key(
-        "offset",
+        "accel",
         choices=("accel", "offset"),
         doc="accel: swing feedback on the acceleration command, placed on the vehicle + "
         "pendulum model (swing_damping_ratio); offset: eq 7.34 setpoint offset (swing_gain)",
     )
     swing_damping_ratio: float = key(
-        0.5, lo=0.0, hi=1.0, doc="accel law: closed-loop damping ratio of the pendulum mode"
+        0.3, lo=0.0, hi=1.0, doc="accel law: closed-loop damping ratio of the pendulum mode"
     )
     swing_accel_scale: float = key(
         1.0, lo=0.0, hi=3.0, doc="accel law: scale on the placed swing gains (1 = as placed)"
     )
     swing_lead_s: float = key(
-        0.0,
+        0.1,
         lo=0.0,
         hi=0.5,
         doc="accel law: damp the swing predicted this far ahead (the attitude loop's lag)",
@@ -332,7 +333,7 @@ class ControlConfig:
         "acceleration needs (trajectories)",
     )
     swing_shaper: str = key(
-        "none",
+        "zvd",
         choices=("none", "zv", "zvd"),
         doc="input shaping of setpoint steps and trajectories in the swing-free modes",
     )

@@ -213,7 +213,7 @@ def test_learned_hover_throttle_at_arming_and_across_a_failsafe():
 
 
 def test_hold_modes_share_the_setpoint_and_a_trajectory_ends_where_it_was():
-    h = Harness()
+    h = Harness(swing_shaper="none")  # the setpoint as sent (a shaped one moves for ~Td)
     h.arm()
     h.step(commands=[inp.SetpointRequest((1.0, 0.0, -1.5), None)])
     h.step(commands=[inp.ModeRequest("swing_free_loiter")])
@@ -231,7 +231,8 @@ def test_hold_modes_share_the_setpoint_and_a_trajectory_ends_where_it_was():
 
 
 def test_stale_or_invalid_load_turns_the_swing_term_off_and_keeps_holding():
-    h = Harness(swing_bridge_s=0.0)
+    # the setpoint-offset law: its offset shows the swing term (the accel law's is 0)
+    h = Harness(swing_bridge_s=0.0, swing_law="offset")
     h.arm()
     h.step(commands=[inp.ModeRequest("swing_free_loiter")])
     h.step(100, load=load_at(0.2))
@@ -302,7 +303,7 @@ def test_a_dead_tracker_drops_the_swing_term_within_3_frame_periods(fps):
             Config,
             {
                 "camera": {"fps": fps},
-                "control": {"swing_bridge_s": 0.3},
+                "control": {"swing_bridge_s": 0.3, "swing_law": "offset"},
                 "estimate": {"physics": False},  # the vision path alone
             },
         )

@@ -145,8 +145,12 @@ def test_offset_limited_filtered_and_switching_off_is_smooth():
 
 
 def test_defaults_scale_with_cable_length():
-    short = swing.SwingParams.from_config(from_dict(Config, {"load": {"cable_length_m": 0.5}}))
-    long = swing.SwingParams.from_config(from_dict(Config, {"load": {"cable_length_m": 2.0}}))
+    # the offset law's scaling, at the position loop it was tuned with (kp_xy 1.5)
+    def at(length):
+        cfg = {"load": {"cable_length_m": length}, "control": {"kp_xy_per_s2": 1.5}}
+        return swing.SwingParams.from_config(from_dict(Config, cfg))
+
+    short, long = at(0.5), at(2.0)
     # the rate term k_psl * tau is one lead in the position loop's time, whatever L is
     assert long.gain * long.rate_gain_s == pytest.approx(short.gain * short.rate_gain_s)
     assert long.gain * long.rate_gain_s == pytest.approx(1.4 / math.sqrt(1.5))

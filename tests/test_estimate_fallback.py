@@ -180,7 +180,12 @@ def test_online_refinement_moves_the_readout_towards_vision():
 class Harness:
     def __init__(self, estimate):
         self.cfg = StepConfig.from_config(
-            from_dict(Config, {"estimate": estimate, "control": {"swing_bridge_s": 0.3}})
+            # the setpoint-offset law, whose offset shows the swing term (issue 12's default
+            # accel law acts on the acceleration and leaves swing_offset at 0)
+            from_dict(
+                Config,
+                {"estimate": estimate, "control": {"swing_bridge_s": 0.3, "swing_law": "offset"}},
+            )
         )
         self.st = initial_state(self.cfg)
         self.t = 10**10

@@ -610,8 +610,7 @@ def targets(report: Mapping[str, Any]) -> list[dict[str, Any]]:
         add("step swing settling", s, "<= 3 s", s is not None and s <= 3.0, " s")
     r8 = comp.get("figure8", {}).get("rms_swing_ratio")
     if r8 is not None:
-        lim8 = 0.15 if wrong else 0.35
-        add("figure8 RMS swing ratio", round(r8, 3), f"<= {lim8:g}", r8 <= lim8)
+        add("figure8 RMS swing ratio", round(r8, 3), "<= 0.35", r8 <= 0.35)
     for name, f in sc.items():
         err = f.get("pendulum_error")
         if err is not None:

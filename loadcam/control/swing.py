@@ -45,6 +45,7 @@ from dataclasses import dataclass, field, replace
 
 from loadcam.config import Config
 from loadcam.control.laws import G, Vec3, clamp
+from loadcam.estimate.pendulum import predict_axis
 
 RATE_LEAD_LOOP = 1.4  # default k_psl * tau in units of 1/omega_n = 1/sqrt(kp_xy)
 ANGLE_FULL_RATIO = 2.6  # full angle gain while omega <= this * omega_n
@@ -232,22 +233,14 @@ class SwingFilter:
 def _predict(f: AxisFilter, dt: float, accel: float, p: SwingParams) -> AxisFilter:
     if dt <= 0:
         return f
-    w = p.omega
-    c, s = math.cos(w * dt), math.sin(w * dt)
-    u = -accel / p.effective_length_m
-    angle = c * f.angle + s / w * f.rate + (1.0 - c) / (w * w) * u
-    rate = -w * s * f.angle + c * f.rate + s / w * u
-    # P' = F P F^T + Q, F = [[c, s/w], [-w s, c]]
-    f00, f01, f10, f11 = c, s / w, -w * s, c
-    a00 = f00 * f.p00 + f01 * f.p01
-    a01 = f00 * f.p01 + f01 * f.p11
-    a10 = f10 * f.p00 + f11 * f.p01
-    a11 = f10 * f.p01 + f11 * f.p11
-    q = p.process_noise
-    p00 = a00 * f00 + a01 * f01 + q * dt**3 / 3.0
-    p01 = a00 * f10 + a01 * f11 + q * dt**2 / 2.0
-    p11 = a10 * f10 + a11 * f11 + q * dt
-    return AxisFilter(angle, rate, p00, p01, p11)
+    x = predict_axis(
+        (f.angle, f.rate, f.p00, f.p01, f.p11),
+        p.omega,
+        -accel / p.effective_length_m,
+        dt,
+        p.process_noise,
+    )
+    return AxisFilter(*x)
 
 
 def _update(f: AxisFilter, meas: float, p: SwingParams) -> AxisFilter:

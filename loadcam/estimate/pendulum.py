@@ -118,6 +118,28 @@ class AxisKF:
     p11: float
 
 
+def predict_axis(
+    x: tuple[float, float, float, float, float], w: float, u: float, dt: float, q: float
+) -> tuple[float, float, float, float, float]:
+    """One axis of the linear pendulum ``angle'' = -w² angle + u`` over ``dt``, exactly
+    discretised: ``x`` = (angle, rate, P00, P01, P11) in, the same out, with white
+    angular-acceleration process noise of density ``q`` (P' = F P Fᵀ + Q). The swing filter
+    of :mod:`loadcam.control.swing` runs the same step."""
+    angle0, rate0, q00, q01, q11 = x
+    c, s = math.cos(w * dt), math.sin(w * dt)
+    angle = c * angle0 + s / w * rate0 + (1.0 - c) / (w * w) * u
+    rate = -w * s * angle0 + c * rate0 + s / w * u
+    f00, f01, f10, f11 = c, s / w, -w * s, c
+    a00 = f00 * q00 + f01 * q01
+    a01 = f00 * q01 + f01 * q11
+    a10 = f10 * q00 + f11 * q01
+    a11 = f10 * q01 + f11 * q11
+    p00 = a00 * f00 + a01 * f01 + q * dt**3 / 3.0
+    p01 = a00 * f10 + a01 * f11 + q * dt**2 / 2.0
+    p11 = a10 * f10 + a11 * f11 + q * dt
+    return angle, rate, p00, p01, p11
+
+
 def kf_start(angle: float, sigma_rad: float, length_m: float) -> AxisKF:
     omega = math.sqrt(G / length_m)
     return AxisKF(angle, 0.0, sigma_rad**2, 0.0, (0.3 * omega) ** 2)
@@ -137,19 +159,9 @@ def kf_step(
     discretisation, ``a`` the attachment point's acceleration on this axis), then fuse the
     network's angle ``meas`` (standard deviation ``meas_sigma_rad``)."""
     w = math.sqrt(max(G - accel_d, 0.1 * G) / length_m)
-    c, s = math.cos(w * dt), math.sin(w * dt)
-    u = -accel / length_m
-    angle = c * f.angle + s / w * f.rate + (1.0 - c) / (w * w) * u
-    rate = -w * s * f.angle + c * f.rate + s / w * u
-    f00, f01, f10, f11 = c, s / w, -w * s, c
-    a00 = f00 * f.p00 + f01 * f.p01
-    a01 = f00 * f.p01 + f01 * f.p11
-    a10 = f10 * f.p00 + f11 * f.p01
-    a11 = f10 * f.p01 + f11 * f.p11
-    q = process_noise
-    p00 = a00 * f00 + a01 * f01 + q * dt**3 / 3.0
-    p01 = a00 * f10 + a01 * f11 + q * dt**2 / 2.0
-    p11 = a10 * f10 + a11 * f11 + q * dt
+    angle, rate, p00, p01, p11 = predict_axis(
+        (f.angle, f.rate, f.p00, f.p01, f.p11), w, -accel / length_m, dt, process_noise
+    )
     sv = p00 + meas_sigma_rad**2
     k0, k1 = p00 / sv, p01 / sv
     innov = meas - angle

@@ -33,7 +33,7 @@ import cv2
 import numpy as np
 
 from loadcam.config import CameraConfig, Config
-from loadcam.geometry.load import pixel_from_load, swing_from_load
+from loadcam.geometry.load import pixel_from_load
 from loadcam.geometry.mount import (
     camera_position_ned,
     m3_ned_from_camera,
@@ -43,6 +43,7 @@ from loadcam.geometry.rotations import m3_ned_from_body
 from loadcam.render.renderer import (
     camera_cache,
     load_silhouette_area_px,
+    scene_truth,
     sensor,
 )
 from loadcam.render.scene import Scene
@@ -413,15 +414,7 @@ class MujocoRenderer:
         fraction = 0.0
         if area > 0 and alone > 0 and px is not None:
             fraction = min(1.0, inside / area) * min(1.0, vis / alone)
-        sw = swing_from_load(scene.load_ned_m)
-        truth = {
-            "pixel": None if px is None else [px[0], px[1]],
-            "load_ned_m": [float(v) for v in scene.load_ned_m],
-            "swing_rad": [sw[0], sw[1]],
-            "visible": fraction > 0.0,
-            "visible_fraction": fraction,
-        }
-        return img, truth
+        return img, scene_truth(scene, px, fraction)
 
 
 def render_mujoco(scene: Scene, cfg: Config) -> tuple[np.ndarray, dict[str, Any]]:

@@ -618,6 +618,20 @@ def load_silhouette_area_px(
     return area, float(inside)
 
 
+def scene_truth(scene: Scene, px: Any, fraction: float) -> dict[str, Any]:
+    """The truth a rendered frame carries (recording format, docs/design.md): the load
+    centre's pixel (None out of view), its NED position, swing angles and visible fraction.
+    Both renderers write it."""
+    sw = swing_from_load(scene.load_ned_m)
+    return {
+        "pixel": None if px is None else [px[0], px[1]],
+        "load_ned_m": [float(v) for v in scene.load_ned_m],
+        "swing_rad": [sw[0], sw[1]],
+        "visible": fraction > 0.0,
+        "visible_fraction": fraction,
+    }
+
+
 def render(scene: Scene, cfg: Config) -> tuple[np.ndarray, dict[str, Any]]:
     """Render ``scene`` through ``cfg``'s camera and mount; returns the BGR uint8 image and
     the truth ``{"pixel", "load_ned_m", "swing_rad", "visible", "visible_fraction"}``."""
@@ -717,15 +731,14 @@ def render(scene: Scene, cfg: Config) -> tuple[np.ndarray, dict[str, Any]]:
     if load_area <= 0.0:
         load_area = vis_sum
     fraction = min(1.0, vis_sum / load_area) if load_area > 0 and px is not None else 0.0
-    sw = swing_from_load(scene.load_ned_m)
-    truth = {
-        "pixel": None if px is None else [px[0], px[1]],
-        "load_ned_m": [float(v) for v in scene.load_ned_m],
-        "swing_rad": [sw[0], sw[1]],
-        "visible": fraction > 0.0,
-        "visible_fraction": fraction,
-    }
-    return img, truth
+    return img, scene_truth(scene, px, fraction)
 
 
-__all__ = ["SKY_BGR", "camera_cache", "load_silhouette_area_px", "render", "sensor"]
+__all__ = [
+    "SKY_BGR",
+    "camera_cache",
+    "load_silhouette_area_px",
+    "render",
+    "scene_truth",
+    "sensor",
+]

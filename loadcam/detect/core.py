@@ -405,6 +405,19 @@ def _robust_ellipse(
     return fit
 
 
+def _ellipse_inliers(q: np.ndarray, fit: Any) -> tuple[np.ndarray, np.ndarray] | None:
+    """The outline's residuals to an OpenCV ellipse ``fit`` and the points within 6 % of its
+    mean radius (at least 1 px); None for a degenerate fit or fewer than 8 such points."""
+    (cx, cy), (da, db), _angle = fit
+    if not (da > 1.0 and db > 1.0 and math.isfinite(cx) and math.isfinite(cy)):
+        return None
+    res = _ellipse_residuals(q, fit)
+    keep = np.abs(res) < max(1.0, 0.06 * 0.25 * (da + db))
+    if int(keep.sum()) < 8:
+        return None
+    return res, keep
+
+
 def _refine(
     q: np.ndarray, circle: tuple[float, float, float] | None, cut: bool
 ) -> tuple[tuple[float, float], tuple[float, float], float, float, np.ndarray] | None:
@@ -423,22 +436,15 @@ def _refine(
     if circle is None:
         return None
     fit = cv2.fitEllipseDirect(q[keep].astype(np.float32))
-    for _ in range(1):
-        (cx, cy), (da, db), _a = fit
-        if not (da > 1.0 and db > 1.0 and math.isfinite(cx) and math.isfinite(cy)):
-            return None
-        res = _ellipse_residuals(q, fit)
-        keep = np.abs(res) < max(1.0, 0.06 * 0.25 * (da + db))
-        if int(keep.sum()) < 8:
-            return None
-        fit = cv2.fitEllipseDirect(q[keep].astype(np.float32))
+    inliers = _ellipse_inliers(q, fit)
+    if inliers is None:
+        return None
+    fit = cv2.fitEllipseDirect(q[inliers[1]].astype(np.float32))
+    inliers = _ellipse_inliers(q, fit)
+    if inliers is None:
+        return None
+    res, keep = inliers
     (cx, cy), (da, db), angle = fit
-    if not (da > 1.0 and db > 1.0 and math.isfinite(cx) and math.isfinite(cy)):
-        return None
-    res = _ellipse_residuals(q, fit)
-    keep = np.abs(res) < max(1.0, 0.06 * 0.25 * (da + db))
-    if int(keep.sum()) < 8:
-        return None
     if cut and min(da, db) < 0.75 * max(da, db):
         # Part of an arc bends an ellipse's five parameters: take the circle through it.
         circle = _circle_fit(q[keep])

@@ -250,6 +250,15 @@ def _load_frames(spec: str, cfg: Config, max_frames: int | None) -> tuple[list[A
     return frames, source.config_path
 
 
+def _with_hsv(cfg: Config, hsv_lo: Any, hsv_hi: Any) -> Config:
+    """``cfg`` with these detection thresholds; a bad pair is the user's one-line error."""
+    try:
+        detect = replace(cfg.detect, hsv_lo=list(hsv_lo), hsv_hi=list(hsv_hi))
+    except ConfigError as exc:
+        raise CliError(str(exc)) from exc
+    return replace(cfg, detect=detect)
+
+
 def run(args: argparse.Namespace) -> int:
 
     if (args.hsv_lo is None) != (args.hsv_hi is None):
@@ -305,11 +314,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"tune: proposed from {len(px)} pixels: hsv_lo {hsv_lo} hsv_hi {hsv_hi}{wrap}")
     if args.hsv_lo is not None:
         hsv_lo, hsv_hi = args.hsv_lo, args.hsv_hi
-    try:
-        detect = replace(cfg.detect, hsv_lo=list(hsv_lo), hsv_hi=list(hsv_hi))
-    except ConfigError as exc:
-        raise CliError(str(exc)) from exc
-    cfg = replace(cfg, detect=detect)
+    cfg = _with_hsv(cfg, hsv_lo, hsv_hi)
 
     if frames:
         print(
@@ -333,17 +338,13 @@ def run(args: argparse.Namespace) -> int:
                 raise CliError("--whole: the load was found in no frame; give --roi/--pixel")
             print(f"tune: proposed {proposal.summary()}")
             hsv_lo, hsv_hi = proposal.hsv_lo, proposal.hsv_hi
-            try:
-                detect = replace(cfg.detect, hsv_lo=list(hsv_lo), hsv_hi=list(hsv_hi))
-            except ConfigError as exc:
-                raise CliError(str(exc)) from exc
-            cfg = replace(cfg, detect=detect)
+            cfg = _with_hsv(cfg, hsv_lo, hsv_hi)
             results.clear()
             tracker = Tracker(cfg)
             ev, msgs = evaluate(frames, process)
             print(f"tune: with them: {ev.summary()}")
         if args.explain:
-            lines, tally = explain_rows(frames, results, detect)
+            lines, tally = explain_rows(frames, results, cfg.detect)
             for line in lines:
                 print(f"tune: {line}")
             if tally:
@@ -354,7 +355,7 @@ def run(args: argparse.Namespace) -> int:
             else:
                 print("tune: no miss had a rejected blob (nothing in the HSV range, or no miss)")
         if args.sheet:
-            sheet = contact_sheet(frames, msgs, detect, samples=args.samples)
+            sheet = contact_sheet(frames, msgs, cfg.detect, samples=args.samples)
             if not cv2.imwrite(args.sheet, sheet):
                 raise CliError(f"--sheet {args.sheet}: cannot write the PNG")
             print(f"tune: wrote contact sheet {args.sheet} ({sheet.shape[1]}x{sheet.shape[0]})")

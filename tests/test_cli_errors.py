@@ -43,6 +43,7 @@ class Case:
     timeout_s: float = 60.0
     stdout: bool = False  # the reason is a report line on stdout (doctor's FAIL lines)
     env: dict[str, str] = field(default_factory=dict)  # set (or, when "", unset) for the run
+    no_stdout: bool = False  # nothing may reach stdout (no empty table before giving up)
 
 
 # Every sub-command that reads --config, with what else it needs to get that far.
@@ -110,7 +111,7 @@ CASES: list[Case] = [
     Case(
         "monitor-nothing-listening",
         ["monitor", "--connect", "tcp/127.0.0.1:{port}", "--listen", "none", "--wait", "2"],
-        1, "nothing answered at tcp/127.0.0.1:",
+        1, "nothing answered at tcp/127.0.0.1:", no_stdout=True,
     ),
     Case(
         "control-fc-refused",
@@ -255,6 +256,8 @@ def test_bad_input_gives_one_line_and_no_traceback(case: Case, tmp_path: Path) -
     assert "Traceback" not in out.stderr + out.stdout, out.stderr
     assert ".rs:" not in out.stderr, "a Rust source path reached the user"
     assert out.returncode == case.rc, out.stderr
+    if case.no_stdout:
+        assert out.stdout == "", out.stdout
     if case.stdout:
         fails = [x for x in out.stdout.splitlines() if x.startswith("FAIL")]
         assert len(fails) == 1 and case.needle in fails[0], out.stdout

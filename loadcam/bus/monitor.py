@@ -299,7 +299,8 @@ def run(args: argparse.Namespace) -> int:
                         (preview_dir / f"{item.vehicle_id}-{n:06d}.jpg").write_bytes(item.payload)
                         previews[item.vehicle_id] = n + 1
                 now = now_ns()
-                if not args.json and now >= next_draw:
+                # no empty table while a --connect endpoint has not answered yet
+                if not args.json and reach.reached and now >= next_draw:
                     next_draw = now + redraw_ns
                     _draw(fleet, now, bus.counters.snapshot(), tty, stale_s)
         except KeyboardInterrupt:

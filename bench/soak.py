@@ -166,8 +166,8 @@ def main() -> int:
         return 2
 
     from loadcam.bus.session import Bus, open_session
-    from loadcam.msp.simfc import SimFlightController
     from loadcam.sim import camera as sim_camera
+    from loadcam.sim.fc import SimFlightController
     from loadcam.sim.runner import child_config, free_port
     from loadcam.sim.world import World
 

@@ -39,6 +39,9 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "keys": ("loadcam.keys", "generate TLS keys and certificates for the ground link"),
     "gateway": ("loadcam.bus.security", "run the drone's secured ground gateway (TLS, auth, ACL)"),
 }
+# Modules that register flight-controller URL schemes (loadcam.msp.transport.register_scheme),
+# imported before a sub-command is built: the simulated FC's ``sim``.
+URL_SCHEME_MODULES = ("loadcam.sim.fc",)
 
 
 def _add(sub: argparse._SubParsersAction, name: str, module: str, help_text: str) -> None:
@@ -55,6 +58,9 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"loadcam {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    if only is None or only in SUBCOMMANDS:
+        for module_name in URL_SCHEME_MODULES:
+            importlib.import_module(module_name)
     for name, (module, help_text) in SUBCOMMANDS.items():
         if only is not None and name != only:
             # Listed in the top-level help without importing its module.

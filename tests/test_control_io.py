@@ -17,8 +17,7 @@ from loadcam.control.loop import ControlLoop, MemoryPorts
 from loadcam.gimbal import servo
 from loadcam.msp.client import MspClient
 from loadcam.msp.messages import Cmd, Rc
-from loadcam.msp.simfc import SimFlightController
-from loadcam.msp.transport import SimTransport
+from loadcam.sim.fc import SimFlightController, SimTransport
 from loadcam.types import Attitude
 
 T0 = 10**12

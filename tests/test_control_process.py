@@ -22,7 +22,7 @@ from conftest import free_port
 from loadcam.bus.session import Bus, open_session
 from loadcam.config import BusConfig
 from loadcam.control.blackbox import read_log
-from loadcam.msp.simfc import SimFlightController
+from loadcam.sim.fc import SimFlightController
 from loadcam.types import Attitude
 
 VID = "ctltest"

@@ -20,7 +20,7 @@ from loadcam.cli import main
 from loadcam.config import CameraConfig
 from loadcam.doctor import _fc_rcmap, check_calibration
 from loadcam.keys import generate
-from loadcam.msp import SimFlightController
+from loadcam.sim.fc import SimFlightController
 from loadcam.types import Attitude
 
 ROOT = Path(__file__).resolve().parents[1]

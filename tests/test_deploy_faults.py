@@ -38,8 +38,8 @@ from conftest import free_port
 
 from loadcam.bus.session import Bus, open_session
 from loadcam.config import BusConfig, ControlConfig
-from loadcam.msp import SimFlightController
 from loadcam.schema import to_dict
+from loadcam.sim.fc import SimFlightController
 
 VID = "faults"
 HERE = [0.0, 0.0, -1.5]

@@ -14,7 +14,8 @@ from collections.abc import Iterator
 import pytest
 from conftest import free_port
 
-from loadcam.msp import MspClient, RcCommand, SimFlightController, open_pty_pair
+from loadcam.msp import MspClient, RcCommand, open_pty_pair
+from loadcam.sim.fc import SimFlightController
 from loadcam.types import Attitude
 
 
@@ -140,7 +141,7 @@ def test_connection_refused_exits_2() -> None:
 def test_standalone_simulated_fc_process() -> None:
     port = free_port()
     server = subprocess.Popen(
-        [sys.executable, "-m", "loadcam.msp", "--tcp", str(port), "--seconds", "20"],
+        [sys.executable, "-m", "loadcam.sim.fc", "--tcp", str(port), "--seconds", "20"],
         stdout=subprocess.PIPE,
         text=True,
     )

@@ -7,6 +7,8 @@ import contextlib
 import math
 import os
 import socket
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -29,13 +31,13 @@ from loadcam.msp import (
     MspTimeout,
     MspUrlError,
     RcCommand,
-    SimFlightController,
     client_from_config,
     encode_frame,
     open_pty_pair,
     parse_url,
 )
 from loadcam.msp.client import MspClient as _Client
+from loadcam.sim.fc import SimFlightController
 from loadcam.types import Attitude
 
 # Generous: the machine is shared, and only the timeout tests need a reply to be missing.
@@ -44,7 +46,7 @@ TIMEOUT = 1.0
 
 @pytest.fixture
 def fc() -> Iterator[SimFlightController]:
-    # RX-loss timing is tested on a manual clock (test_msp_simfc); here a loaded machine
+    # RX-loss timing is tested on a manual clock (test_sim_fc); here a loaded machine
     # must not turn a pause between two requests into an RX loss.
     sim = SimFlightController(rcmap="AETR", rx_loss_s=2.0, failsafe_delay_s=5.0)
     sim.set_vehicle_state(
@@ -231,6 +233,25 @@ def test_good_urls_parse() -> None:
     assert parse_url("serial:///dev/ttyACM0").baud == 115200
     assert parse_url("tcp://[::1]:5761").host == "::1"
     assert parse_url("sim").kind == "sim"
+
+
+def test_the_sim_scheme_is_registered_by_the_simulator_not_known_to_msp() -> None:
+    """msp.transport imports no simulator: ``sim`` parses once loadcam.sim.fc registered it
+    (the entry point imports it), and a new scheme needs only register_scheme."""
+    code = (
+        "from loadcam.msp import transport as t\n"
+        "try:\n    t.parse_url('sim')\nexcept t.MspUrlError as e:\n    print('refused:', e)\n"
+        "import loadcam.sim.fc\n"
+        "print(t.open_transport('sim').name)\n"
+        "t.register_scheme(t.Scheme('loop', 'loop', lambda u: t.LinkUrl('loop', path=u),"
+        " lambda link, _s: loadcam.sim.fc.SimTransport()))\n"
+        "print(t.parse_url('loop://x'), t.open_transport('loop://x').name)\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=60
+    ).stdout.splitlines()
+    assert out[0].startswith("refused: unknown flight-controller URL 'sim'; use one of: serial")
+    assert out[1:] == ["sim", "loop://x sim"]
 
 
 # --------------------------------------------------------------------------- misbehaving peer

@@ -17,9 +17,10 @@ import pytest
 from conftest import free_port
 
 from loadcam.cli import main
-from loadcam.msp import Direction, MspFrame, SimFlightController
+from loadcam.msp import Direction, MspFrame
 from loadcam.msp.codec import DEFAULT_MAX_PAYLOAD
 from loadcam.msp.messages import Cmd
+from loadcam.sim.fc import SimFlightController
 
 Mutation = Callable[[bytes], bytes | None]  # reply payload -> new payload, None = error reply
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 import pytest
 from conftest import free_port
 
-from loadcam.msp import MspClient, MspErrorReply, SimFlightController
+from loadcam.msp import MspClient, MspErrorReply
 from loadcam.msp.codec import MspParser, request_bytes
 from loadcam.msp.messages import (
     Cmd,
@@ -20,6 +20,7 @@ from loadcam.msp.messages import (
     multiple_msp_request,
 )
 from loadcam.msp.pacing import LinkPacer
+from loadcam.sim.fc import SimFlightController
 
 
 class Clock:

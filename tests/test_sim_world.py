@@ -17,8 +17,9 @@ from conftest import free_port
 
 from loadcam.bus.session import Bus, open_session
 from loadcam.config import Config
-from loadcam.msp import MspClient, RcCommand, SimFlightController
+from loadcam.msp import MspClient, RcCommand
 from loadcam.sim.camera import RenderProcess
+from loadcam.sim.fc import SimFlightController
 from loadcam.sim.world import World
 
 ARM = 1800

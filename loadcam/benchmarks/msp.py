@@ -23,7 +23,7 @@ from typing import Any
 from loadcam.msp.client import MspClient
 from loadcam.msp.codec import Direction, MspFrame, MspParser, encode_frame
 from loadcam.msp.messages import MspAttitude, RcCommand
-from loadcam.msp.simfc import SimFlightController
+from loadcam.sim.fc import SimFlightController
 from loadcam.types import Attitude
 
 UART_BAUD = 115200

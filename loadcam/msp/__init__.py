@@ -1,5 +1,6 @@
 """The MSP flight-controller link (Betaflight / iNAV): codec, typed messages, transports
-chosen by URL, a client with timeouts, retries and reconnects, and a simulated FC.
+chosen by URL, a client with timeouts, retries and reconnects. (The simulated FC is
+:mod:`loadcam.sim.fc`; it registers the ``sim`` URL.)
 
 Public names (import from here):
 
@@ -9,10 +10,8 @@ Public names (import from here):
   ``cycle(rc) -> MspAttitude``, ``counters``, ``link_state``.
 * ``RcCommand`` (internal order roll, pitch, yaw, throttle, aux…, µs) and
   ``attitude_from_msp`` / ``msp_from_attitude`` (the one sign conversion at the MSP edge).
-* ``SimFlightController`` — ``serve_tcp``, ``serve_pty``, ``set_vehicle_state``,
-  ``last_rc``, ``state``.
 * ``parse_url`` / ``open_transport`` — ``serial:///dev/ttyUSB0?baud=115200``,
-  ``tcp://HOST:PORT``, ``sim``.
+  ``tcp://HOST:PORT`` and the schemes added by ``register_scheme``.
 * The error family: ``MspError`` and its subclasses.
 """
 
@@ -55,16 +54,17 @@ from loadcam.msp.messages import (
     msp_from_attitude,
     parse_rcmap,
 )
-from loadcam.msp.simfc import SimFcState, SimFlightController, VehicleState
 from loadcam.msp.transport import (
     LinkUrl,
+    Scheme,
     SerialTransport,
-    SimTransport,
     TcpTransport,
     Transport,
     open_pty_pair,
     open_transport,
     parse_url,
+    register_scheme,
+    url_forms,
 )
 
 __all__ = [
@@ -93,15 +93,12 @@ __all__ = [
     "RawImu",
     "Rc",
     "RcCommand",
+    "Scheme",
     "SerialTransport",
     "SetRawRc",
-    "SimFcState",
-    "SimFlightController",
-    "SimTransport",
     "Status",
     "TcpTransport",
     "Transport",
-    "VehicleState",
     "arming_disable_names",
     "attitude_from_msp",
     "client_from_config",
@@ -112,5 +109,7 @@ __all__ = [
     "open_transport",
     "parse_rcmap",
     "parse_url",
+    "register_scheme",
+    "url_forms",
     "xor_checksum",
 ]

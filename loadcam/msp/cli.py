@@ -24,7 +24,7 @@ from loadcam.errors import CliError
 from loadcam.msp.client import MspClient, client_from_config
 from loadcam.msp.errors import MspDecodeError, MspError, MspErrorReply, MspLinkDown, MspTimeout
 from loadcam.msp.messages import Status, attitude_from_msp
-from loadcam.msp.transport import URL_FORMS, parse_url
+from loadcam.msp.transport import parse_url, url_forms
 
 T = TypeVar("T")
 RETRIES = 2
@@ -34,7 +34,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--fc",
         metavar="URL",
-        help=f"flight-controller link: {URL_FORMS} (default: the config's fc.url)",
+        help=f"flight-controller link: {url_forms()} (default: the config's fc.url)",
     )
     parser.add_argument(
         "--config", metavar="FILE", help="vehicle config (fc.url, control.rcmap); default built-ins"

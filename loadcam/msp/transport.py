@@ -3,8 +3,9 @@
 * ``serial:///dev/ttyUSB0?baud=115200`` — a UART or USB VCP through pyserial (a pty slave
   path works the same way); opened exclusively, since a serial port has one owner.
 * ``tcp://HOST:PORT`` — MSP over TCP, e.g. Betaflight SITL on port 5761.
-* ``sim`` — an in-process simulated flight controller (:mod:`loadcam.msp.simfc`) holding a
-  level, stationary vehicle; no threads, no sockets.
+* further schemes registered with :func:`register_scheme` (``sim``, the in-process
+  simulated flight controller, is registered by :mod:`loadcam.sim.fc`; the ``loadcam``
+  entry point imports it), so this module knows no simulator.
 
 A transport moves bytes only: ``open()``, ``write(data)``, ``read(timeout_s) -> bytes``
 (``b""`` when nothing arrived in time), ``close()``. Any sign that the link is gone (EOF,
@@ -22,17 +23,14 @@ import termios
 import time
 import tty
 import urllib.parse
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Protocol
+from typing import Protocol
 
 import serial
 
 from loadcam.msp.errors import MspLinkDown, MspUrlError
 
-if TYPE_CHECKING:
-    from loadcam.msp.simfc import SimFlightController
-
-URL_FORMS = "serial:///dev/ttyUSB0?baud=115200, tcp://HOST:PORT, sim"
 DEFAULT_BAUD = 115200
 _BAUDS = (
     9600,
@@ -70,7 +68,7 @@ class Transport(Protocol):
 class LinkUrl:
     """A parsed flight-controller URL."""
 
-    kind: str  # "serial" | "tcp" | "sim"
+    kind: str  # the scheme: "serial", "tcp" or a registered one
     path: str = ""
     host: str = ""
     port: int = 0
@@ -82,49 +80,79 @@ class LinkUrl:
         if self.kind == "tcp":
             host = f"[{self.host}]" if ":" in self.host else self.host
             return f"tcp://{host}:{self.port}"
-        return "sim"
+        return self.path or self.kind
+
+
+@dataclass(frozen=True)
+class Scheme:
+    """One URL scheme: its form for error messages, a parser (``str -> LinkUrl``, raising
+    :class:`MspUrlError`) and an opener (``(LinkUrl, connect_timeout_s) -> Transport``)."""
+
+    name: str
+    form: str
+    parse: Callable[[str], LinkUrl]
+    open: Callable[[LinkUrl, float], Transport]
+
+
+_SCHEMES: dict[str, Scheme] = {}
+
+
+def register_scheme(scheme: Scheme) -> None:
+    """Make ``scheme.name`` URLs parse and open (``name://…``, or the bare ``name``).
+    Registering the same name again replaces it."""
+    _SCHEMES[scheme.name] = scheme
+
+
+def url_forms() -> str:
+    """The URL forms known now, for help texts and error messages."""
+    return ", ".join(s.form for s in _SCHEMES.values())
 
 
 def parse_url(url: str) -> LinkUrl:
     """Parse a flight-controller URL; a bad one raises :class:`MspUrlError` listing the forms."""
     if not isinstance(url, str) or not url.strip():
-        raise MspUrlError(f"flight-controller URL is empty; use one of: {URL_FORMS}")
+        raise MspUrlError(f"flight-controller URL is empty; use one of: {url_forms()}")
     url = url.strip()
-    if url == "sim" or url == "sim://":
-        return LinkUrl("sim")
+    name = url.split("://", 1)[0] if "://" in url else url
+    scheme = _SCHEMES.get(name.lower())
+    if scheme is None:
+        raise MspUrlError(f"unknown flight-controller URL {url!r}; use one of: {url_forms()}")
+    return scheme.parse(url)
+
+
+def _parse_serial(url: str) -> LinkUrl:
     parts = urllib.parse.urlsplit(url)
-    if parts.scheme == "serial":
-        path = parts.netloc + parts.path if parts.netloc else parts.path
-        if not path.startswith("/"):
+    path = parts.netloc + parts.path if parts.netloc else parts.path
+    if not path.startswith("/"):
+        raise MspUrlError(
+            f"serial URL needs an absolute device path, got {url!r}; use one of: {url_forms()}"
+        )
+    query = urllib.parse.parse_qs(parts.query, keep_blank_values=True)
+    unknown = set(query) - {"baud"}
+    if unknown:
+        raise MspUrlError(
+            f"serial URL {url!r}: unknown option {sorted(unknown)[0]!r} (only baud=N)"
+        )
+    baud = DEFAULT_BAUD
+    if "baud" in query:
+        raw = query["baud"][-1]
+        if not raw.isdigit() or int(raw) not in _BAUDS:
             raise MspUrlError(
-                f"serial URL needs an absolute device path, got {url!r}; use one of: {URL_FORMS}"
+                f"serial URL {url!r}: baud must be one of {', '.join(map(str, _BAUDS))}, got {raw!r}"
             )
-        query = urllib.parse.parse_qs(parts.query, keep_blank_values=True)
-        unknown = set(query) - {"baud"}
-        if unknown:
-            raise MspUrlError(
-                f"serial URL {url!r}: unknown option {sorted(unknown)[0]!r} (only baud=N)"
-            )
-        baud = DEFAULT_BAUD
-        if "baud" in query:
-            raw = query["baud"][-1]
-            if not raw.isdigit() or int(raw) not in _BAUDS:
-                raise MspUrlError(
-                    f"serial URL {url!r}: baud must be one of {', '.join(map(str, _BAUDS))}, got {raw!r}"
-                )
-            baud = int(raw)
-        return LinkUrl("serial", path=path, baud=baud)
-    if parts.scheme == "tcp":
-        try:
-            host, port = parts.hostname, parts.port
-        except ValueError:
-            host, port = None, None
-        if not host or port is None or not 1 <= port <= 65535 or parts.path not in ("", "/"):
-            raise MspUrlError(
-                f"tcp URL must be tcp://HOST:PORT with a port in 1..65535, got {url!r}"
-            )
-        return LinkUrl("tcp", host=host, port=port)
-    raise MspUrlError(f"unknown flight-controller URL {url!r}; use one of: {URL_FORMS}")
+        baud = int(raw)
+    return LinkUrl("serial", path=path, baud=baud)
+
+
+def _parse_tcp(url: str) -> LinkUrl:
+    parts = urllib.parse.urlsplit(url)
+    try:
+        host, port = parts.hostname, parts.port
+    except ValueError:
+        host, port = None, None
+    if not host or port is None or not 1 <= port <= 65535 or parts.path not in ("", "/"):
+        raise MspUrlError(f"tcp URL must be tcp://HOST:PORT with a port in 1..65535, got {url!r}")
+    return LinkUrl("tcp", host=host, port=port)
 
 
 # --------------------------------------------------------------------------- serial
@@ -264,57 +292,32 @@ class TcpTransport:
         return data
 
 
-# --------------------------------------------------------------------------- sim
-
-
-class SimTransport:
-    """Talks to an in-process :class:`SimFlightController` directly: each write is answered
-    at once, so reads never wait for a peer."""
-
-    def __init__(self, fc: SimFlightController | None = None) -> None:
-        from loadcam.msp.simfc import SimFlightController
-
-        self.fc = fc if fc is not None else SimFlightController()
-        self.name = "sim"
-        self._session = self.fc.session()
-        self._rx = bytearray()
-        self._open = False
-
-    def open(self) -> None:
-        self._session = self.fc.session()
-        self._rx.clear()
-        self._open = True
-
-    def close(self) -> None:
-        self._open = False
-
-    def write(self, data: bytes) -> None:
-        if not self._open:
-            raise MspLinkDown("sim link is closed")
-        self._rx += self._session.feed(data)
-
-    def read(self, timeout_s: float) -> bytes:
-        if not self._open:
-            raise MspLinkDown("sim link is closed")
-        self._rx += self._session.poll()  # replies a rate-limited FC has released since
-        if not self._rx:
-            if timeout_s > 0:
-                time.sleep(min(timeout_s, 0.01))
-            return b""
-        data = bytes(self._rx)
-        self._rx.clear()
-        return data
-
-
 def open_transport(url: str | LinkUrl, connect_timeout_s: float = 1.0) -> Transport:
     """The (not yet opened) transport for ``url``. ``connect_timeout_s`` bounds a TCP
     connect (a control loop that reconnects must not stall on an unreachable host)."""
     link = parse_url(url) if isinstance(url, str) else url
-    if link.kind == "serial":
-        return SerialTransport(link.path, link.baud)
-    if link.kind == "tcp":
-        return TcpTransport(link.host, link.port, connect_timeout_s)
-    return SimTransport()
+    scheme = _SCHEMES.get(link.kind)
+    if scheme is None:
+        raise MspUrlError(f"no transport for {link.kind!r} URLs; use one of: {url_forms()}")
+    return scheme.open(link, connect_timeout_s)
+
+
+register_scheme(
+    Scheme(
+        "serial",
+        "serial:///dev/ttyUSB0?baud=115200",
+        _parse_serial,
+        lambda link, _timeout_s: SerialTransport(link.path, link.baud),
+    )
+)
+register_scheme(
+    Scheme(
+        "tcp",
+        "tcp://HOST:PORT",
+        _parse_tcp,
+        lambda link, timeout_s: TcpTransport(link.host, link.port, timeout_s),
+    )
+)
 
 
 # --------------------------------------------------------------------------- pty

@@ -7,7 +7,7 @@ processes, stepped by the simulated clock:
 
 * the same world (:class:`loadcam.sim.world.World`: physics, noise, pose, truth log) and the
   same scenario script (:func:`loadcam.sim.scenarios.script`);
-* the same simulated flight controller (:class:`loadcam.msp.simfc.SimFlightController` on
+* the same simulated flight controller (:class:`loadcam.sim.fc.SimFlightController` on
   the simulated clock) behind the real MSP client (in-process transport, real MSP bytes);
 * the controller process's own loop (:class:`loadcam.control.loop.ControlLoop`) at
   ``control.rate_hz``, with in-memory bus ports;
@@ -39,10 +39,9 @@ from loadcam.control.blackbox import BlackBox
 from loadcam.control.loop import ControlLoop, MemoryPorts
 from loadcam.control.recording import Recorder
 from loadcam.msp.client import client_from_config
-from loadcam.msp.simfc import SimFlightController
-from loadcam.msp.transport import SimTransport
 from loadcam.schema import Load
 from loadcam.sim import report, scenarios
+from loadcam.sim.fc import SimFlightController, SimTransport
 from loadcam.sim.physics import swing_angles
 from loadcam.sim.runner import SimError, StatusLine, run_meta
 from loadcam.sim.scenarios import Scenario

@@ -224,8 +224,8 @@ def run_scenario(
     the real firmware (:mod:`loadcam.sim.sitl`). ``bus_port``: the simulator's Zenoh
     listener (default: a free port), so one monitor follows runs."""
     from loadcam.bus.session import Bus, open_session
-    from loadcam.msp.simfc import SimFlightController
     from loadcam.sim.camera import RenderProcess
+    from loadcam.sim.fc import SimFlightController
 
     out_dir.mkdir(parents=True, exist_ok=True)
     status = status or StatusLine()

@@ -5,7 +5,7 @@ One physics thread steps :mod:`loadcam.sim.physics` at ``sim.physics_hz`` on a s
 clock that follows the host's monotonic clock (real time): simulated time ``t`` is host
 time ``t0_ns + t * 1e9``, so every stamp the world publishes is on the clock the tracker and
 the controller use. Each step reads from the
-:class:`~loadcam.msp.simfc.SimFlightController` the RC the firmware acts on (internal
+:class:`~loadcam.sim.fc.SimFlightController` the RC the firmware acts on (internal
 order roll, pitch, yaw, throttle, aux; failsafe values while the RX signal is lost) and
 its armed / failsafe state, and hands it the true attitude (plus ``sim.attitude_noise_deg``), altitude and
 vertical speed.
@@ -57,7 +57,7 @@ SITL_PAUSE_AFTER_S = 0.5  # the same with real firmware flying (loadcam.sim.sitl
 
 
 class FlightControllerPort(Protocol):
-    """What the world needs from :class:`loadcam.msp.simfc.SimFlightController`: ``state()``
+    """What the world needs from :class:`loadcam.sim.fc.SimFlightController`: ``state()``
     with the RC the firmware acts on (``rc_us``, internal order, failsafe values applied
     while the RX signal is lost), ``armed`` and ``failsafe``."""
 

@@ -9,13 +9,8 @@ import math
 import pytest
 from conftest import free_port
 
-from loadcam.msp import (
-    MspClient,
-    MspErrorReply,
-    RcCommand,
-    SimFlightController,
-    SimTransport,
-)
+from loadcam.msp import MspClient, MspErrorReply, RcCommand
+from loadcam.sim.fc import SimFlightController, SimTransport
 from loadcam.types import Attitude
 
 ARM = 1800

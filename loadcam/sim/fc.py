@@ -19,7 +19,11 @@ Behaviour (Betaflight 4.x defaults; see docs/fc-setup.md for the sources):
 
 Times come from ``clock`` (seconds, monotonic; the simulator may hand in its sim clock);
 the state is evaluated whenever it is read or a frame arrives, so no thread is needed for
-the rules. ``serve_tcp`` / ``serve_pty`` run small server threads for real byte links.
+the rules. ``serve_tcp`` / ``serve_pty`` run small server threads for real byte links;
+:class:`SimTransport` is the in-process link, and importing this module registers the
+``sim`` URL scheme with :mod:`loadcam.msp.transport`. ``python -m loadcam.sim.fc --tcp
+PORT [--pty LINK]`` runs a standalone one to point ``loadcam fc-info`` or ``loadcam
+control`` at.
 """
 
 from __future__ import annotations
@@ -32,12 +36,14 @@ import os
 import select
 import socket
 import struct
+import sys
 import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from loadcam.msp.codec import Direction, MspFrame, MspParser, encode_frame
+from loadcam.msp.errors import MspLinkDown, MspUrlError
 from loadcam.msp.firmware import GYRO_SCALE_2000DPS, arming_flag_bit, arming_flag_table
 from loadcam.msp.messages import (
     MAX_RC_CHANNELS,
@@ -56,7 +62,7 @@ from loadcam.msp.messages import (
     msp_from_attitude,
     parse_rcmap,
 )
-from loadcam.msp.transport import open_pty_pair
+from loadcam.msp.transport import LinkUrl, Scheme, open_pty_pair, register_scheme
 from loadcam.types import Attitude
 
 RX_VALID_MIN_US = 885  # Betaflight rx_min_usec: pulses outside are invalid
@@ -751,3 +757,134 @@ class _PtyServer(_Server):
         if self._link is not None:
             with contextlib.suppress(FileNotFoundError):
                 os.unlink(self._link)
+
+
+# --------------------------------------------------------------------------- in process
+
+
+class SimTransport:
+    """The in-process byte link to a :class:`SimFlightController`: each write is answered at
+    once, or, with ``msp_rate_hz`` set, at the serial-task run that handles it.
+
+    ``sleep(seconds)`` is how a read waits for a queued reply: the host's ``time.sleep`` for
+    an FC on the host clock; an FC on a simulated clock hands in a sleep that advances that
+    clock (:class:`FcClock`), so waiting costs no wall time and stays deterministic."""
+
+    def __init__(
+        self,
+        fc: SimFlightController | None = None,
+        sleep: Callable[[float], None] = time.sleep,
+    ) -> None:
+        self.fc = fc if fc is not None else SimFlightController()
+        self.name = "sim"
+        self._sleep = sleep
+        self._session = self.fc.session()
+        self._rx = bytearray()
+        self._open = False
+
+    def open(self) -> None:
+        self._session = self.fc.session()
+        self._rx.clear()
+        self._open = True
+
+    def close(self) -> None:
+        self._open = False
+
+    def write(self, data: bytes) -> None:
+        if not self._open:
+            raise MspLinkDown("sim link is closed")
+        self._rx += self._session.feed(data)
+
+    def read(self, timeout_s: float) -> bytes:
+        if not self._open:
+            raise MspLinkDown("sim link is closed")
+        self._rx += self._session.poll()  # replies a rate-limited FC has released since
+        if not self._rx:
+            due = self._session.next_due_s()
+            if due is None:  # nothing queued: no reply is coming
+                if timeout_s > 0:
+                    time.sleep(min(timeout_s, 0.01))
+                return b""
+            if timeout_s > 0:
+                self._sleep(min(timeout_s, due))
+                self._rx += self._session.poll()
+            if not self._rx:
+                return b""
+        data = bytes(self._rx)
+        self._rx.clear()
+        return data
+
+
+class FcClock:
+    """A flight controller's clock that follows a simulated clock and that its in-process
+    link may advance while it waits for the FC's serial task (``sleep``): it never runs
+    behind the simulated clock and never goes back."""
+
+    def __init__(self, sim_s: Callable[[], float]) -> None:
+        self._sim_s = sim_s
+        self._t = sim_s()
+
+    def __call__(self) -> float:
+        self._t = max(self._t, self._sim_s())
+        return self._t
+
+    def sleep(self, seconds: float) -> None:
+        self._t = self() + max(0.0, seconds)
+
+
+def _parse_sim(url: str) -> LinkUrl:
+    if url.lower() not in ("sim", "sim://"):
+        raise MspUrlError(f"the sim URL takes no path or options, got {url!r}")
+    return LinkUrl("sim")
+
+
+register_scheme(
+    Scheme(
+        "sim",
+        "sim (an in-process simulated FC, level and still)",
+        _parse_sim,
+        lambda _link, _timeout_s: SimTransport(),
+    )
+)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m loadcam.sim.fc --tcp PORT [--pty LINK]``: a standalone simulated FC to
+    point ``loadcam fc-info`` or ``loadcam control`` at; runs until Ctrl-C or ``--seconds``."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m loadcam.sim.fc", description=main.__doc__)
+    parser.add_argument("--host", default="127.0.0.1", help="TCP address to listen on")
+    parser.add_argument(
+        "--tcp", type=int, metavar="PORT", help="serve MSP on this TCP port (0 = any)"
+    )
+    parser.add_argument("--pty", metavar="LINK", help="serve MSP on a pty, symlinked at LINK")
+    parser.add_argument("--rcmap", default="AETR", help="the FC's channel map (default AETR)")
+    parser.add_argument("--seconds", type=float, help="stop after this long")
+    args = parser.parse_args(argv)
+    if args.tcp is None and args.pty is None:
+        print("simulated FC: give --tcp PORT and/or --pty LINK", file=sys.stderr)
+        return 2
+    try:
+        fc = SimFlightController(rcmap=args.rcmap)
+        if args.tcp is not None:
+            port = fc.serve_tcp(args.host, args.tcp)
+            print(f"simulated FC on tcp://{args.host}:{port}", flush=True)
+        if args.pty is not None:
+            print(f"simulated FC on serial://{fc.serve_pty(args.pty)}", flush=True)
+    except (OSError, ValueError) as exc:
+        print(f"simulated FC: {exc}", file=sys.stderr)
+        return 2
+    try:
+        deadline = None if args.seconds is None else time.monotonic() + args.seconds
+        while deadline is None or time.monotonic() < deadline:
+            time.sleep(0.1)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        fc.close()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -175,6 +175,7 @@ sim:
   truth_rate_hz: 100.0  # [1.0..1000.0] sim/truth rate
   jpeg_quality: 90  # [10..100] camera/frame JPEG quality
   seed: 1  # [0..2147483647] noise and gust seed
+  sitl_rt_priority: 20  # [0..98] --fc betaflight-sitl: SCHED_FIFO priority of the bridge process (physics + FDM) and the firmware, loadcam control one below; 0 = normal scheduling (also what runs, with one warning line, where real-time priority is not permitted)
   airframe:  # rigid-body QUADX for --fc betaflight-sitl
     inertia_kg_m2: [0.006, 0.006, 0.011]  # [1e-05..10.0] principal moments of inertia about body x, y, z
     arm_length_m: 0.225  # [0.03..2.0] centre to motor axis (450 mm frame)

@@ -571,6 +571,14 @@ class SimConfig:
     truth_rate_hz: float = key(100.0, lo=1.0, hi=1000.0, doc="sim/truth rate")
     jpeg_quality: int = key(90, lo=10, hi=100, doc="camera/frame JPEG quality")
     seed: int = key(1, lo=0, hi=2**31 - 1, doc="noise and gust seed")
+    sitl_rt_priority: int = key(
+        20,
+        lo=0,
+        hi=98,
+        doc="--fc betaflight-sitl: SCHED_FIFO priority of the bridge process (physics + FDM) "
+        "and the firmware, loadcam control one below; 0 = normal scheduling (also what "
+        "runs, with one warning line, where real-time priority is not permitted)",
+    )
     airframe: AirframeConfig = key(
         factory=AirframeConfig, doc="rigid-body QUADX for --fc betaflight-sitl"
     )

@@ -59,17 +59,16 @@ def test_hover_command_holds_vehicle_and_load() -> None:
 
 
 def test_fdm_packet_signs() -> None:
-    fc = sitl.BetaflightSitl.__new__(sitl.BetaflightSitl)
-    fc.quad = QuadX(sitl.quad_params(CFG))
-    fc.quad.r = r_from_euler(0.0, math.radians(-10.0), 0.0)  # nose down 10°
-    fc.quad.w = np.array([0.1, 0.2, 0.3])  # body FRD p, q, r
-    fc.quad.specific_force_body = fc.quad.r.T @ np.array([0.0, 0.0, -9.80665])
+    quad = QuadX(sitl.quad_params(CFG))
+    quad.r = r_from_euler(0.0, math.radians(-10.0), 0.0)  # nose down 10°
+    quad.w = np.array([0.1, 0.2, 0.3])  # body FRD p, q, r
+    quad.specific_force_body = quad.r.T @ np.array([0.0, 0.0, -9.80665])
     state = ph.initial_state(PARAMS, (1.0, 2.0, -3.0), hovering=True)
-    v = struct.unpack("<18d", fc.fdm_packet(state, 1.0))
-    assert len(fc.fdm_packet(state, 1.0)) == 144
+    v = struct.unpack("<18d", sitl.fdm_packet(quad, state, 1.0))
+    assert len(sitl.fdm_packet(quad, state, 1.0)) == 144
     assert v[1:4] == pytest.approx((0.1, 0.2, -0.3))  # gyro (p, q, -r)
     g = 9.80665
     s10, c10 = math.sin(math.radians(10)), math.cos(math.radians(10))
     assert v[4:7] == pytest.approx((g * s10, 0.0, -g * c10), abs=1e-6)  # -(specific force, FLU)
     assert v[16] == pytest.approx(3.0) and v[15] > sitl.HOME_LAT_DEG  # alt m; 1 m north
-    assert euler_from_r(fc.quad.r)[1] == pytest.approx(math.radians(-10.0))
+    assert euler_from_r(quad.r)[1] == pytest.approx(math.radians(-10.0))

@@ -13,6 +13,7 @@ Timings are printed (``-s``) for the record, never asserted (the host is shared)
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -32,7 +33,8 @@ from loadcam.msp import MspClient, RcCommand
 from loadcam.msp.firmware import arming_flag_table
 from loadcam.sim import physics as ph
 from loadcam.sim import sitl
-from loadcam.sim.quadx import _rotation, r_from_euler
+from loadcam.sim.bridge import start_bridge
+from loadcam.sim.quadx import QuadX, _rotation, r_from_euler
 from loadcam.sim.world import params_from_config
 
 BINARY = os.environ.get(sitl.ENV_VAR, "")
@@ -64,11 +66,17 @@ def firmware(tmp_path: Path) -> Iterator[sitl.BetaflightSitl]:
 
 
 @pytest.fixture
-def flying(firmware: sitl.BetaflightSitl) -> Iterator[sitl.PhysicsThread]:
-    """FDM at 500 Hz from the rigid body standing landed (the load on the ground)."""
-    params = params_from_config(firmware.cfg)
-    with sitl.PhysicsThread(firmware, params, ph.landed_state(params, (0.0, 0.0))) as phys:
-        yield phys
+def flying(firmware: sitl.BetaflightSitl) -> Iterator[sitl.BetaflightSitl]:
+    """The firmware with its bridge process flying the rigid body (standing landed, the
+    load on the ground) in real time: FDM at sim.physics_hz, motor outputs read back."""
+    bridge = start_bridge(firmware)
+    bridge.go(time.monotonic_ns())
+    yield firmware
+    stats = bridge.stop()
+    print(
+        "bridge:",
+        {k: stats.get(k) for k in ("scheduling", "fdm_hz", "fdm_hz_min_1s", "max_fdm_gap_s")},
+    )
 
 
 def _ready(c: MspClient, timeout_s: float = 30.0) -> list[str]:
@@ -85,7 +93,7 @@ def _ready(c: MspClient, timeout_s: float = 30.0) -> list[str]:
     raise AssertionError(f"still blocked after {timeout_s} s: {names}")
 
 
-def test_fc_info_reads_the_firmware(flying: sitl.PhysicsThread) -> None:
+def test_fc_info_reads_the_firmware(flying: sitl.BetaflightSitl) -> None:
     time.sleep(0.5)
     for extra in ([], ["--json"]):
         out = subprocess.run(
@@ -104,17 +112,17 @@ def test_fc_info_reads_the_firmware(flying: sitl.PhysicsThread) -> None:
     print("fc-info:", info["fc_version"], info["arming_disable_flags"])
 
 
-def test_doctor_passes_the_generated_configuration(flying: sitl.PhysicsThread) -> None:
+def test_doctor_passes_the_generated_configuration(flying: sitl.BetaflightSitl) -> None:
     from loadcam.doctor import check_fc
 
     with MspClient(URL, timeout_s=0.3) as c:
         _ready(c)
-    checks = {ch.name: ch for ch in check_fc(URL, flying.fc.cfg, timeout_s=1.0)}
+    checks = {ch.name: ch for ch in check_fc(URL, flying.cfg, timeout_s=1.0)}
     for name in ("receiver mode", "angle mode", "angle_limit", "rates", "msp rate"):
         assert checks[name].level == "OK", checks[name].line()
 
 
-def test_arming_through_loadcam_control(flying: sitl.PhysicsThread, tmp_path: Path) -> None:
+def test_arming_through_loadcam_control(flying: sitl.BetaflightSitl, tmp_path: Path) -> None:
     from loadcam.bus.session import Bus, open_session
     from loadcam.config import BusConfig
 
@@ -157,7 +165,7 @@ def test_arming_through_loadcam_control(flying: sitl.PhysicsThread, tmp_path: Pa
         while time.monotonic() < t_arm + 10:
             bus.publish("vehicle/pose", {"pos_ned_m": [0.0, 0.0, -0.15], "yaw_rad": 0.0})
             bus.publish("control/arm", {"arm": True})
-            if flying.fc.state().armed:  # the firmware's own motor outputs went to idle
+            if flying.state().armed:  # the firmware's own motor outputs went to idle
                 armed_at = time.monotonic()
                 break
             s = status.get()
@@ -176,8 +184,8 @@ def test_arming_through_loadcam_control(flying: sitl.PhysicsThread, tmp_path: Pa
     assert "Traceback" not in out.decode(errors="replace")
 
 
-def test_rx_loss_failsafe_stages(flying: sitl.PhysicsThread) -> None:
-    fc = flying.fc
+def test_rx_loss_failsafe_stages(flying: sitl.BetaflightSitl) -> None:
+    fc = flying
     with MspClient(URL, timeout_s=0.3) as c:
         _ready(c)
         t0 = time.monotonic()
@@ -188,7 +196,7 @@ def test_rx_loss_failsafe_stages(flying: sitl.PhysicsThread) -> None:
         for _ in range(25):  # armed, throttle up a little: motors above idle
             c.set_raw_rc(RcCommand(throttle=1300, aux=(2000,)))
             time.sleep(0.02)
-        busy = max(fc.motors)
+        busy = max(fc.bridge.motors)
         t_last = time.monotonic()  # the last RC frame: from now on only reads
         events: dict[str, float] = {}
         while time.monotonic() - t_last < 4.0 and "disarmed" not in events:
@@ -196,7 +204,7 @@ def test_rx_loss_failsafe_stages(flying: sitl.PhysicsThread) -> None:
             now = time.monotonic() - t_last
             if "RXLOSS" in names:
                 events.setdefault("RXLOSS", now)
-            if max(fc.motors) < busy - 0.05 and fc.state().armed:
+            if max(fc.bridge.motors) < busy - 0.05 and fc.state().armed:
                 events.setdefault("stage 1 (motors to idle)", now)
             if not fc.state().armed:
                 events.setdefault("disarmed", now)
@@ -205,12 +213,13 @@ def test_rx_loss_failsafe_stages(flying: sitl.PhysicsThread) -> None:
     assert list(events) == ["RXLOSS", "stage 1 (motors to idle)", "disarmed"], events
 
 
-def _feed(fc: sitl.BetaflightSitl, rates: tuple[float, float, float], seconds: float) -> None:
+def _feed(
+    link: sitl.FdmLink, quad: QuadX, rates: tuple[float, float, float], seconds: float
+) -> None:
     """Feed FDM of a rigid body at rest turning at ``rates`` (body FRD rad/s) for
     ``seconds``: gyro and accelerometer consistent, rotated by the real time between
     packets (the firmware integrates the gyro over its own clock, which is the host's)."""
-    quad = fc.quad
-    state = ph.landed_state(params_from_config(fc.cfg), (0.0, 0.0))
+    state = ph.landed_state(params_from_config(load_config(None)), (0.0, 0.0))
     w = np.asarray(rates, dtype=float)
     t_end = time.monotonic() + seconds
     last = time.monotonic()
@@ -221,7 +230,8 @@ def _feed(fc: sitl.BetaflightSitl, rates: tuple[float, float, float], seconds: f
         quad.r = quad.r @ _rotation(w, now - last)
         last = now
         quad.specific_force_body = quad.r.T @ np.array([0.0, 0.0, -9.80665])
-        fc.send_fdm(state)
+        link.read_motors()
+        link.send_fdm(quad, state)
 
 
 def _agree(c: MspClient, quad: object) -> tuple[float, float, float]:
@@ -234,23 +244,24 @@ def _agree(c: MspClient, quad: object) -> tuple[float, float, float]:
 
 def test_attitude_signs_for_fed_states(firmware: sitl.BetaflightSitl) -> None:
     d = math.radians
-    q = firmware.quad
+    q = QuadX(sitl.quad_params(firmware.cfg))
     q.r = r_from_euler(0.0, 0.0, 0.0)
-    with MspClient(URL, timeout_s=0.3) as c:
-        _feed(firmware, (0.0, 0.0, 0.0), 1.0)
-        _feed(firmware, (0.0, -d(20.0), 0.0), 0.5)  # nose down ~10°
-        _feed(firmware, (0.0, 0.0, 0.0), 0.3)
+    link = sitl.FdmLink()
+    with MspClient(URL, timeout_s=0.3) as c, contextlib.closing(link):
+        _feed(link, q, (0.0, 0.0, 0.0), 1.0)
+        _feed(link, q, (0.0, -d(20.0), 0.0), 0.5)  # nose down ~10°
+        _feed(link, q, (0.0, 0.0, 0.0), 0.3)
         msg = c.attitude()
         print("nose down:", msg, "fed", [round(math.degrees(a), 1) for a in q.attitude])
         assert msg.pitch_decideg > 50  # MSP: nose down is positive
         assert max(abs(e) for e in _agree(c, q)) < 3.0  # loadcam: nose up positive
-        _feed(firmware, (d(20.0), 0.0, 0.0), 0.5)  # roll right ~10°
-        _feed(firmware, (0.0, 0.0, 0.0), 0.3)
+        _feed(link, q, (d(20.0), 0.0, 0.0), 0.5)  # roll right ~10°
+        _feed(link, q, (0.0, 0.0, 0.0), 0.3)
         msg = c.attitude()
         print("then roll right:", msg, "fed", [round(math.degrees(a), 1) for a in q.attitude])
         assert msg.roll_decideg > 50 and max(abs(e) for e in _agree(c, q)) < 3.0
-        _feed(firmware, (0.0, 0.0, d(45.0)), 1.0)  # yaw right (FRD r +) ~45°
-        _feed(firmware, (0.0, 0.0, 0.0), 0.3)
+        _feed(link, q, (0.0, 0.0, d(45.0)), 1.0)  # yaw right (FRD r +) ~45°
+        _feed(link, q, (0.0, 0.0, 0.0), 0.3)
         msg = c.attitude()
         print("then yaw right:", msg, "fed", [round(math.degrees(a), 1) for a in q.attitude])
         assert 20 < msg.heading_deg < 90 and max(abs(e) for e in _agree(c, q)) < 3.0
@@ -283,6 +294,9 @@ def test_closed_loop_step_flight(tmp_path: Path) -> None:
     assert rep["fc"].startswith("betaflight-sitl: BTFL")
     meta = json.loads((tmp_path / "out" / "step" / "scenario.json").read_text())
     assert meta["fc"]["kind"] == "betaflight-sitl" and meta["sitl"]["motor_packets"] > 1000
+    bridge = meta["sitl"]  # the bridge process: one FDM packet per physics step, none torn
+    assert bridge["fdm_sent"] == bridge["steps"] and bridge["ring_torn"] == 0
+    assert meta["counters"]["source_states"] > 0
     truth = np.genfromtxt(tmp_path / "out" / "step" / "truth.csv", delimiter=",", names=True)
     assert float(np.max(-truth["qd"])) > 1.0  # took off on the firmware's motor outputs
     assert np.any(truth["armed"] == 1)

@@ -108,6 +108,7 @@ class QuadX:
         self.r = r_from_euler(0.0, 0.0, yaw)
         self.w = np.zeros(3)  # body FRD rates, rad/s
         self.thrust = np.zeros(4)  # per motor, N
+        self._steps = 0
         d = params.arm_length_m / math.sqrt(2.0)
         self._xy = np.array([(x * d, y * d) for x, y, _s in MOTOR_LAYOUT])
         self._spin = np.array([s for _x, _y, s in MOTOR_LAYOUT])
@@ -143,11 +144,16 @@ class QuadX:
         target = np.array([p.thrust_of(u) for u in motors])
         self.thrust = target + (self.thrust - target) * a
         w, inertia = self.w, self._inertia
-        w_dot = (self.torques() - np.cross(w, inertia * w) - p.rate_damping_n_m_s * w) / inertia
+        wx, wy, wz = float(w[0]), float(w[1]), float(w[2])
+        ix, iy, iz = float(inertia[0]), float(inertia[1]), float(inertia[2])
+        gyroscopic = np.array([(iz - iy) * wy * wz, (ix - iz) * wz * wx, (iy - ix) * wx * wy])
+        w_dot = (self.torques() - gyroscopic - p.rate_damping_n_m_s * w) / inertia  # w x Iw
         w_mid = w + 0.5 * dt * w_dot
         self.r = self.r @ _rotation(w_mid, dt)
-        u, _s, vt = np.linalg.svd(self.r)  # keep it a rotation
-        self.r = u @ vt
+        self._steps += 1
+        if self._steps % 100 == 0:  # keep it a rotation (the drift per step is ~1e-16)
+            u, _s, vt = np.linalg.svd(self.r)
+            self.r = u @ vt
         self.w = w + dt * w_dot
         roll, pitch, yaw = self.attitude
         total = float(self.thrust.sum())

@@ -481,8 +481,12 @@ def format_report(report: Mapping[str, Any]) -> str:
             f"{_fmt(loop.get('min'))}/{_fmt(loop.get('median'))}/{_fmt(loop.get('max'))} Hz "
             f"min/median/max while armed; SET_RAW_RC gaps > 100 ms: "
             f"{f.get('rc_gaps_over_100ms')} (longest {_fmt(f.get('max_rc_gap_ms'), ' ms')}); "
-            f"FDM {_fmt(f.get('fdm_hz'), ' Hz')}, longest gap {_fmt(f.get('max_fdm_gap_ms'), ' ms')}, "
-            f"world paused {f.get('world_pauses')}x ({_fmt(f.get('world_paused_s'), ' s')})"
+            f"FDM {_fmt(f.get('fdm_hz'), ' Hz')} (lowest 1 s window {_fmt(f.get('fdm_hz_min_1s'))}), "
+            f"longest gap {_fmt(f.get('max_fdm_gap_ms'), ' ms')}, gaps > 100 ms: "
+            f"{f.get('fdm_gaps_over_100ms')}; bridge paused {f.get('bridge_pauses')}x "
+            f"({_fmt(f.get('bridge_paused_s'), ' s')}), slowest step {_fmt(f.get('max_step_ms'), ' ms')}, "
+            f"state to the world within {_fmt(f.get('max_state_delay_ms'), ' ms')}; scheduling "
+            + ", ".join(f"{k} {v}" for k, v in (f.get("scheduling") or {}).items())
         )
     for name, f in report.get("scenarios", {}).items():
         if f.get("pendulum_length_m") is not None:

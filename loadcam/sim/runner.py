@@ -43,6 +43,7 @@ from loadcam.config import BusConfig, Config, to_dict
 from loadcam.output import command_prefix
 from loadcam.sim import report, scenarios
 from loadcam.sim import sitl as bf
+from loadcam.sim.bridge import start_bridge
 from loadcam.sim.physics import swing_magnitude
 from loadcam.sim.scenarios import Scenario
 from loadcam.sim.world import World
@@ -254,13 +255,19 @@ def run_scenario(
                 sitl_fc.start()
             except bf.SitlError as exc:
                 raise SimError(str(exc)) from None
+            try:
+                bridge = start_bridge(sitl_fc, warn=announce)
+            except bf.SitlError as exc:
+                raise SimError(str(exc)) from None
             fc, fc_port = sitl_fc, bf.MSP_PORT
             fc_meta = {
                 "kind": "betaflight-sitl",
                 "binary": str(binary),
                 "generated_cli": bf.generated_cli(cfg),
                 "hover_throttle_us": hover,
-                "boot_s": round(sitl_fc.counters.boot_s, 2),
+                "boot_s": round(sitl_fc.boot_s, 2),
+                "firmware_scheduling": sitl_fc.scheduling,
+                "bridge_scheduling": bridge.ready.get("scheduling"),
             }
         else:
             fc = SimFlightController(
@@ -285,7 +292,14 @@ def run_scenario(
         opened.callback(truth_log.close)
         track_log = report.CsvLog(out_dir / "track.csv", report.TRACK_COLUMNS)
         opened.callback(track_log.close)
-        world = World(ccfg, fc, bus, truth_log=truth_log, camera=camera, vehicle=sitl_fc)
+        world = World(
+            ccfg,
+            fc,
+            bus,
+            truth_log=truth_log,
+            camera=camera,
+            source=sitl_fc.bridge if sitl_fc is not None else None,
+        )
         fc_clock[0] = world.sim_clock_s  # the FC's RX-loss and failsafe timers on sim time
         loads = bus.queue("load", maxsize=8192)
         control_state = bus.latest("control/state")
@@ -402,6 +416,11 @@ def run_scenario(
         children.append(
             _spawn("control", ["control", "--config", str(cfg_path), "--fc", ccfg.fc.url], out_dir)
         )
+        if sitl_fc is not None:
+            # Its loop is the firmware's receiver: just below the bridge and the firmware
+            # (threads it starts from now on inherit the policy).
+            prio = max(0, cfg.sim.sitl_rt_priority - 1) if cfg.sim.sitl_rt_priority else 0
+            fc_meta["control_scheduling"] = bf.set_realtime(children[-1].proc.pid, prio)
         wait_for(
             lambda: track_log.rows > 0,
             READY_TIMEOUT_S,
@@ -463,8 +482,8 @@ def run_scenario(
         world.stop()
         drain_loads()
         meta["exit_codes"] = codes
-        if sitl_fc is not None:
-            meta["sitl"] = dataclasses.asdict(sitl_fc.counters)
+        if sitl_fc is not None and sitl_fc.bridge is not None:
+            meta["sitl"] = sitl_fc.bridge.stop()
         for item in statuses.drain():
             if getattr(item.msg, "process", None) == "control":
                 last_control_status[0] = item.msg

@@ -73,6 +73,31 @@ class SitlError(RuntimeError):
     """One line: why the firmware cannot be flown (missing binary, failed start...)."""
 
 
+def set_realtime(pid: int, priority: int) -> str:
+    """Put process ``pid`` (0 = this one; threads it starts later inherit it) under
+    SCHED_FIFO at ``priority``; 0 leaves it alone. Returns how it is scheduled now, for the
+    report: ``SCHED_FIFO <p>``, or ``normal (<why>)`` when not permitted (no root or
+    CAP_SYS_NICE, or an RT limit)."""
+    if priority <= 0:
+        return "normal (sim.sitl_rt_priority 0)"
+    try:
+        os.sched_setscheduler(pid, os.SCHED_FIFO, os.sched_param(priority))
+    except (PermissionError, OSError, AttributeError) as exc:
+        return f"normal (SCHED_FIFO refused: {exc})"
+    return f"SCHED_FIFO {priority}"
+
+
+def set_realtime_threads(pid: int, priority: int) -> str:
+    """:func:`set_realtime` on every thread of ``pid`` (Linux: ``/proc/PID/task``)."""
+    how = set_realtime(pid, priority)
+    with contextlib.suppress(OSError):
+        for tid in os.listdir(f"/proc/{pid}/task"):
+            got = set_realtime(int(tid), priority)
+            if not got.startswith("SCHED_FIFO"):
+                how = got
+    return how
+
+
 def find_binary(spec: str | None) -> Path:
     """The SITL binary of ``betaflight-sitl[:PATH]`` or ``$LOADCAM_BETAFLIGHT_SITL``."""
     path = ""
@@ -184,14 +209,93 @@ def hover_throttle_us(cfg: Any, idle: float = 0.055, min_check_us: float = 1050.
 
 
 @dataclass
-class SitlCounters:
+class LinkCounters:
+    """The FDM/motor link as the bridge saw it (``loadcam.sim.bridge``)."""
+
     fdm_sent: int = 0
     motor_packets: int = 0
     bad_motor_packets: int = 0
     max_fdm_gap_s: float = 0.0
     fdm_gaps_over_10ms: int = 0
-    started_s: float = 0.0
-    boot_s: float = 0.0
+    fdm_gaps_over_100ms: int = 0
+
+
+class FdmLink:
+    """The firmware's UDP links: motor outputs in on 9002 (this side binds it; one owner per
+    host), FDM packets out to 9003. Counts packets, bad packets and gaps between FDM sends."""
+
+    def __init__(self) -> None:
+        self.counters = LinkCounters()
+        self.motors = (0.0, 0.0, 0.0, 0.0)
+        self._last_fdm: float | None = None
+        self._rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # no SO_REUSEADDR: one owner
+        try:
+            self._rx.bind(("127.0.0.1", MOTOR_PORT))
+        except OSError as exc:
+            self._rx.close()
+            raise SitlError(
+                f"cannot bind UDP {MOTOR_PORT} for the firmware's motor outputs ({exc}): "
+                "another SITL run on this host?"
+            ) from None
+        self._rx.setblocking(False)
+        self._tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+
+    @property
+    def armed(self) -> bool:
+        """Disarmed outputs are 0.0; armed idle is above ARMED_MOTOR_MIN."""
+        return max(self.motors) > ARMED_MOTOR_MIN
+
+    def read_motors(self) -> tuple[float, float, float, float]:
+        """Drain the motor packets that arrived; the newest valid one wins."""
+        while True:
+            try:
+                data = self._rx.recv(64)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:
+                break
+            if len(data) != MOTORS.size:
+                self.counters.bad_motor_packets += 1
+                continue
+            vals = MOTORS.unpack(data)
+            if not all(math.isfinite(v) for v in vals):
+                self.counters.bad_motor_packets += 1
+                continue
+            self.motors = (vals[0], vals[1], vals[2], vals[3])
+            self.counters.motor_packets += 1
+        return self.motors
+
+    def send_fdm(self, quad: QuadX, state: ph.SimState) -> None:
+        now = time.monotonic()
+        k = self.counters
+        if self._last_fdm is not None:
+            gap = now - self._last_fdm
+            k.max_fdm_gap_s = max(k.max_fdm_gap_s, gap)
+            k.fdm_gaps_over_10ms += gap > 0.010
+            k.fdm_gaps_over_100ms += gap > 0.100
+        self._last_fdm = now
+        with contextlib.suppress(OSError):
+            # Constant timestamp: the firmware clock stays at 1x (module docstring).
+            self._tx.sendto(fdm_packet(quad, state, FDM_TIMESTAMP_S), ("127.0.0.1", FDM_PORT))
+            k.fdm_sent += 1
+
+    def close(self) -> None:
+        self._rx.close()
+        self._tx.close()
+
+
+def fdm_packet(quad: QuadX, state: ph.SimState, t_s: float) -> bytes:
+    """The 144-byte FDM packet of the rigid body ``quad`` (rotation) and ``state``
+    (translation): module docstring for the fields and signs."""
+    p, qr, r = (float(v) for v in quad.w)
+    f = quad.specific_force_body  # FRD
+    acc = (-float(f[0]), float(f[1]), float(f[2]))  # -(FLU) = (-fx, fy, fz)
+    w, x, y, z = _quaternion(quad.r)
+    n, e, d = (float(v) for v in state.vehicle_pos)
+    vn, ve, vd = (float(v) for v in state.vehicle_vel)
+    lat = HOME_LAT_DEG + math.degrees(n / EARTH_RADIUS_M)
+    lon = HOME_LON_DEG + math.degrees(e / (EARTH_RADIUS_M * math.cos(math.radians(HOME_LAT_DEG))))
+    return FDM.pack(t_s, p, qr, -r, *acc, w, x, y, z, ve, vn, -vd, lon, lat, -d, 101325.0)
 
 
 @dataclass
@@ -205,25 +309,20 @@ class _PortState:
 
 
 class BetaflightSitl:
-    """The firmware process, its UDP links and the rigid body it flies.
-
-    Use as the world's flight controller (``state()``, ``set_vehicle_state()``) and
-    vehicle (``step()``); ``start()`` before the world, ``close()`` after."""
+    """The firmware process; with :func:`loadcam.sim.bridge.start_bridge` also the bridge
+    process that flies its rigid body. ``start()`` before the world, ``close()``
+    after; the world's flight-controller port (``state()``, ``set_vehicle_state()``)."""
 
     def __init__(self, binary: Path, cfg: Any, workdir: Path) -> None:
         self.binary = binary
         self.cfg = cfg
         self.workdir = workdir
-        self.quad = QuadX(quad_params(cfg))
-        self.motors = (0.0, 0.0, 0.0, 0.0)
-        self.counters = SitlCounters()
         self.proc: subprocess.Popen[bytes] | None = None
-        self._rx: socket.socket | None = None
-        self._tx: socket.socket | None = None
-        self._last_fdm: float | None = None
-        self._home_set = False
+        self.bridge: Any = None  # loadcam.sim.bridge.Bridge, set by bridge.start_bridge
         self.log_path = workdir / "betaflight.log"
-        self.flags_seen: set[str] = set()
+        self.started_s = 0.0
+        self.boot_s = 0.0
+        self.scheduling = "normal"
 
     # ---- process
 
@@ -232,6 +331,13 @@ class BetaflightSitl:
         for stale in ("eeprom.bin",):
             with contextlib.suppress(FileNotFoundError):
                 (self.workdir / stale).unlink()
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+            probe.settimeout(0.2)
+            if probe.connect_ex(("127.0.0.1", MSP_PORT)) == 0:
+                raise SitlError(
+                    f"TCP {MSP_PORT} is already taken: another SITL runs on this host "
+                    "(its ports are fixed; one at a time)"
+                )
         cli = self.workdir / "loadcam-sitl.cli"
         cli.write_text("\n".join(generated_cli(self.cfg)) + "\n", encoding="utf-8")
         with (self.workdir / "betaflight-config.log").open("wb") as log:
@@ -251,23 +357,6 @@ class BetaflightSitl:
                 f"{self.binary} --config exited {done.returncode} without saving eeprom.bin "
                 f"(see {self.workdir / 'betaflight-config.log'})"
             )
-        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
-            probe.settimeout(0.2)
-            if probe.connect_ex(("127.0.0.1", MSP_PORT)) == 0:
-                raise SitlError(
-                    f"TCP {MSP_PORT} is already taken: another SITL runs on this host "
-                    "(its ports are fixed; one at a time)"
-                )
-        self._rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # no SO_REUSEADDR: one owner
-        try:
-            self._rx.bind(("127.0.0.1", MOTOR_PORT))
-        except OSError as exc:
-            raise SitlError(
-                f"cannot bind UDP {MOTOR_PORT} for the firmware's motor outputs ({exc}): "
-                "another SITL run on this host?"
-            ) from None
-        self._rx.setblocking(False)
-        self._tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         log = self.log_path.open("wb")
         t0 = time.monotonic()
         self.proc = subprocess.Popen(
@@ -279,7 +368,9 @@ class BetaflightSitl:
             start_new_session=True,
         )
         log.close()
-        self.counters.started_s = t0
+        prio = self.cfg.sim.sitl_rt_priority
+        self.scheduling = set_realtime(self.proc.pid, prio)  # its threads inherit it
+        self.started_s = t0
         deadline = t0 + BOOT_TIMEOUT_S
         while time.monotonic() < deadline:
             if self.proc.poll() is not None:
@@ -287,6 +378,8 @@ class BetaflightSitl:
             if "bind port 5761" in self.log_path.read_text(errors="replace"):
                 break
             time.sleep(0.05)
+        # Threads started before the call above did not inherit it.
+        self.scheduling = set_realtime_threads(self.proc.pid, prio)
         # The port listens before the firmware's TCP thread accepts (seconds on a loaded
         # host): wait until MSP answers, then hand the one client slot back.
         while time.monotonic() < deadline:
@@ -299,12 +392,14 @@ class BetaflightSitl:
                 ) as c,
             ):
                 c.api_version()
-                self.counters.boot_s = time.monotonic() - t0
+                self.boot_s = time.monotonic() - t0
                 return
             time.sleep(0.2)
         raise SitlError(f"the SITL did not open TCP {MSP_PORT} in {BOOT_TIMEOUT_S:.0f} s")
 
     def close(self) -> None:
+        if self.bridge is not None:
+            self.bridge.close()
         if self.proc is not None and self.proc.poll() is None:
             self.proc.send_signal(signal.SIGTERM)
             try:
@@ -312,10 +407,6 @@ class BetaflightSitl:
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait(timeout=3)
-        for s in (self._rx, self._tx):
-            if s is not None:
-                s.close()
-        self._rx = self._tx = None
 
     def __enter__(self) -> BetaflightSitl:
         self.start()
@@ -376,80 +467,16 @@ class BetaflightSitl:
             "fc_version": str(version),
             "api_version": str(api),
             "flags_while_booting": seen,
-            "ready_after_boot_s": round(time.monotonic() - self.counters.started_s, 2),
+            "ready_after_boot_s": round(time.monotonic() - self.started_s, 2),
         }
 
     # ---- world's flight-controller port
 
     def state(self) -> _PortState:
-        return _PortState(armed=max(self.motors) > ARMED_MOTOR_MIN)
+        return _PortState(armed=self.bridge is not None and self.bridge.armed)
 
     def set_vehicle_state(self, *args: Any, **kwargs: Any) -> None:
         """The firmware measures its attitude from the FDM packets: nothing to hand over."""
-
-    # ---- vehicle
-
-    def _read_motors(self) -> None:
-        if self._rx is None:
-            return
-        while True:
-            try:
-                data = self._rx.recv(64)
-            except (BlockingIOError, InterruptedError):
-                return
-            except OSError:
-                return
-            if len(data) != MOTORS.size:
-                self.counters.bad_motor_packets += 1
-                continue
-            vals = MOTORS.unpack(data)
-            if not all(math.isfinite(v) for v in vals):
-                self.counters.bad_motor_packets += 1
-                continue
-            self.motors = (vals[0], vals[1], vals[2], vals[3])
-            self.counters.motor_packets += 1
-
-    def step(
-        self,
-        state: ph.SimState,
-        inputs: ph.Inputs,
-        params: ph.PhysicsParams,
-        dt: float,
-    ) -> tuple[ph.SimState, ph.StepInfo]:
-        """Latest motor outputs -> rigid body + cable for ``dt``; then the new sensors to
-        the firmware."""
-        self._read_motors()
-        new, info = self.quad.step(state, self.motors, inputs, params, dt)
-        self.send_fdm(new)
-        return new, info
-
-    def fdm_packet(self, state: ph.SimState, t_s: float) -> bytes:
-        q = self.quad
-        p, qr, r = (float(v) for v in q.w)
-        f = q.specific_force_body  # FRD
-        acc = (-float(f[0]), float(f[1]), float(f[2]))  # -(FLU) = (-fx, fy, fz)
-        w, x, y, z = _quaternion(q.r)
-        n, e, d = (float(v) for v in state.vehicle_pos)
-        vn, ve, vd = (float(v) for v in state.vehicle_vel)
-        lat = HOME_LAT_DEG + math.degrees(n / EARTH_RADIUS_M)
-        lon = HOME_LON_DEG + math.degrees(
-            e / (EARTH_RADIUS_M * math.cos(math.radians(HOME_LAT_DEG)))
-        )
-        return FDM.pack(t_s, p, qr, -r, *acc, w, x, y, z, ve, vn, -vd, lon, lat, -d, 101325.0)
-
-    def send_fdm(self, state: ph.SimState) -> None:
-        if self._tx is None:
-            return
-        now = time.monotonic()
-        if self._last_fdm is not None:
-            gap = now - self._last_fdm
-            self.counters.max_fdm_gap_s = max(self.counters.max_fdm_gap_s, gap)
-            self.counters.fdm_gaps_over_10ms += gap > 0.010
-        self._last_fdm = now
-        with contextlib.suppress(OSError):
-            # Constant timestamp: the firmware clock stays at 1x (module docstring).
-            self._tx.sendto(self.fdm_packet(state, FDM_TIMESTAMP_S), ("127.0.0.1", FDM_PORT))
-            self.counters.fdm_sent += 1
 
 
 def _quaternion(r: np.ndarray) -> tuple[float, float, float, float]:
@@ -472,47 +499,6 @@ def which(spec: str) -> str:
         return f"betaflight-sitl ({find_binary(spec).name})"
     except SitlError:
         return "betaflight-sitl"
-
-
-class PhysicsThread:
-    """Steps a :class:`BetaflightSitl`'s rigid body (and the load) in real time at
-    ``rate_hz`` without the rest of the simulator: for tests and quick checks. ``state``
-    is the newest physics state."""
-
-    def __init__(
-        self,
-        fc: BetaflightSitl,
-        params: ph.PhysicsParams,
-        state: ph.SimState,
-        rate_hz: float = 500.0,
-    ) -> None:
-        import threading
-
-        self.fc, self.params, self.state = fc, params, state
-        self.dt = 1.0 / rate_hz
-        self.steps = 0
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="sitl-physics", daemon=True)
-
-    def _run(self) -> None:
-        next_t = time.monotonic()
-        while not self._stop.is_set():
-            next_t += self.dt
-            self.state, _ = self.fc.step(self.state, ph.Inputs(), self.params, self.dt)
-            self.steps += 1
-            wait = next_t - time.monotonic()
-            if wait > 0:
-                time.sleep(wait)
-            elif wait < -0.25:  # a long host stall: do not replay it in a burst
-                next_t = time.monotonic()
-
-    def __enter__(self) -> PhysicsThread:
-        self._thread.start()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self._stop.set()
-        self._thread.join(timeout=2.0)
 
 
 def flight_summary(run_dir: Path) -> dict[str, Any] | None:
@@ -539,9 +525,12 @@ def flight_summary(run_dir: Path) -> dict[str, Any] | None:
                 break
     status = meta.get("control_status") or {}
     counters = status.get("counters") or {}
-    link = meta.get("sitl") or {}
+    link = meta.get("sitl") or {}  # the bridge's stats (loadcam.sim.bridge.BridgeStats)
     world = meta.get("counters") or {}
-    t_run = max(1e-9, (meta.get("t_finished_ns", 0) - meta.get("t_started_ns", 0)) / 1e9)
+
+    def r(v: Any, nd: int = 1) -> Any:
+        return None if v is None else round(float(v), nd)
+
     return {
         "firmware": f"{fc.get('variant')} {fc.get('fc_version')} (MSP API {fc.get('api_version')})",
         "arming_delay_s": None
@@ -551,11 +540,21 @@ def flight_summary(run_dir: Path) -> dict[str, Any] | None:
         "loop_hz_armed": meta.get("control_loop_hz_armed"),
         "max_rc_gap_ms": counters.get("max_rc_gap_ms"),
         "rc_gaps_over_100ms": counters.get("rc_gaps_over_100ms", 0),
+        "scheduling": {
+            "bridge": fc.get("bridge_scheduling"),
+            "firmware": fc.get("firmware_scheduling"),
+            "control": fc.get("control_scheduling"),
+        },
         "fdm_packets": link.get("fdm_sent"),
-        "fdm_hz": round(link.get("fdm_sent", 0) / t_run, 1) if link.get("fdm_sent") else None,
-        "max_fdm_gap_ms": round(1000 * link.get("max_fdm_gap_s", 0.0), 1),
+        "fdm_hz": r(link.get("fdm_hz")),
+        "fdm_hz_min_1s": r(link.get("fdm_hz_min_1s"), 0),
+        "max_fdm_gap_ms": r(1000 * link["max_fdm_gap_s"]) if "max_fdm_gap_s" in link else None,
         "fdm_gaps_over_10ms": link.get("fdm_gaps_over_10ms"),
+        "fdm_gaps_over_100ms": link.get("fdm_gaps_over_100ms"),
         "motor_packets": link.get("motor_packets"),
-        "world_pauses": world.get("pauses"),
-        "world_paused_s": round(float(world.get("paused_s", 0.0)), 2),
+        "max_step_ms": r(link.get("max_step_ms"), 2),
+        "bridge_pauses": link.get("pauses"),
+        "bridge_paused_s": r(link.get("paused_s"), 2),
+        "max_state_delay_ms": r(world.get("max_source_delay_ms")),
+        "states_skipped": link.get("ring_skipped"),
     }

@@ -15,6 +15,10 @@ vertical speed.
   jumping ahead open-loop; pauses are counted. The flight controller runs on the simulated
   clock (``sim_clock_s``), so a stall of this process is no RX loss, a stall of the
   controller process is one.
+* With a ``source`` (the SITL bridge, :mod:`loadcam.sim.bridge`: real firmware flying a
+  rigid body in another process) the physics thread steps nothing: it reads the source's
+  new states every ``FOLLOW_PERIOD_S`` and treats each as a step of its own (pose, truth,
+  capture fall due as usual); simulated time and pauses are the source's.
 * ``vehicle/pose`` at ``sim.pose_rate_hz``: position with ``sim.pose_noise_m`` noise,
   velocity and yaw (a motion-capture stand-in), stamped at the state's instant.
 * ``sim/truth`` at ``sim.truth_rate_hz``: ``t_sim_s``, ``vehicle_pos_ned_m``,
@@ -53,7 +57,7 @@ from loadcam.timing import now_ns
 from loadcam.types import Attitude
 
 PAUSE_AFTER_S = 0.1  # physics further behind the host clock than this: pause, not catch up
-SITL_PAUSE_AFTER_S = 0.5  # the same with real firmware flying (loadcam.sim.sitl)
+FOLLOW_PERIOD_S = 0.002  # how often a world with a ``source`` reads its new states
 
 
 class FlightControllerPort(Protocol):
@@ -64,6 +68,38 @@ class FlightControllerPort(Protocol):
     def state(self) -> Any: ...
 
     def set_vehicle_state(self, *args: Any, **kwargs: Any) -> None: ...
+
+
+@dataclass(frozen=True)
+class SourceState:
+    """One physics step taken outside the world (:mod:`loadcam.sim.bridge`): the state,
+    what happened in the step, whether the flight controller's motors run, and the host
+    clock's origin of simulated time when it was written (moves on with each pause)."""
+
+    state: ph.SimState
+    info: ph.StepInfo
+    armed: bool
+    t0_ns: int
+    written_ns: int
+    pauses: int = 0
+    paused_s: float = 0.0
+    motors: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+
+
+class StateSource(Protocol):
+    """Physics stepped elsewhere in real time (:class:`loadcam.sim.bridge.Bridge`): the
+    world sends it the start instant and the scenario's controls and follows its states."""
+
+    def go(self, t_start_ns: int) -> None: ...
+
+    def set_controls(
+        self, held: bool, push_ned_n: tuple[float, float, float], push_until_ns: int
+    ) -> None: ...
+
+    def states(self) -> list[SourceState]: ...
+
+    @property
+    def failed(self) -> str: ...
 
 
 class Publisher(Protocol):
@@ -150,6 +186,8 @@ class Counters:
     max_pose_gap_s: float = 0.0  # longest host-clock gap between two vehicle/pose messages
     pauses: int = 0  # times the world waited for a stalled process (real time)
     paused_s: float = 0.0  # simulated time that did not pass meanwhile
+    source_states: int = 0  # states read from a source (the SITL bridge)
+    max_source_delay_ms: float = 0.0  # written by the source -> absorbed here, worst case
 
 
 class World:
@@ -165,12 +203,12 @@ class World:
         camera: Callable[[dict[str, Any]], bytes] | None = None,
         capture_sink: Callable[[dict[str, Any]], None] | None = None,
         held_at_start: bool = False,
-        vehicle: Any = None,
+        source: StateSource | None = None,
     ) -> None:
         self.cfg = cfg
-        # A rigid body flown by real firmware (loadcam.sim.sitl.BetaflightSitl: its
-        # ``step(state, inputs, params, dt)``) instead of the angle-mode model.
-        self.vehicle = vehicle
+        # Physics stepped in another process (the SITL bridge: a rigid body flown by real
+        # firmware) instead of the angle-mode model in this one: the world follows it.
+        self.source = source
         self.params = params_from_config(cfg)
         self.fc = fc
         self.bus = bus
@@ -242,6 +280,8 @@ class World:
     def start(self) -> None:
         self.t0_ns = self.t_start_ns = now_ns()
         self._stop.clear()
+        if self.source is not None:
+            self.source.go(self.t_start_ns)
         self._threads = [
             threading.Thread(target=self._physics_loop, name="sim-physics", daemon=True),
             threading.Thread(target=self._camera_loop, name="sim-camera", daemon=True),
@@ -275,14 +315,14 @@ class World:
             time.sleep(0.01)
 
     def _physics_loop(self) -> None:
+        if self.source is not None:
+            self._follow_loop(self.source)
+            return
         try:
             while not self._stop.is_set():
                 target = (now_ns() - self.t0_ns) / 1e9
                 behind = target - self.state.t_s
-                # Real firmware keeps its own clock through a stall: catch up longer ones
-                # (open loop, as a real vehicle would fly on) before pausing the world.
-                pause_after = PAUSE_AFTER_S if self.vehicle is None else SITL_PAUSE_AFTER_S
-                if behind > pause_after:
+                if behind > PAUSE_AFTER_S:
                     # This process was not scheduled for a while (a loaded host): the world
                     # waits for it instead of jumping ahead open-loop. Simulated time pauses;
                     # the host-time mapping moves on, so every stamp stays on the host clock.
@@ -299,6 +339,39 @@ class World:
                 time.sleep(0.001)
         except Exception as exc:  # the loop's last words go to the status line and the report
             self.counters.fatal = f"physics thread stopped: {type(exc).__name__}: {exc}"
+            raise
+
+    def _follow_loop(self, source: StateSource) -> None:
+        """Absorb the source's states as they come (each one as if this world had stepped
+        it), and hand it the scenario's controls when they change."""
+        sent: tuple[Any, ...] | None = None
+        k = self.counters
+        try:
+            while not self._stop.is_set():
+                c = self.controls
+                want = (c.held, tuple(c.push_ned_n), c.push_until_s)
+                if want != sent:
+                    until = self.t_start_ns + round(c.push_until_s * 1e9)
+                    source.set_controls(c.held, tuple(c.push_ned_n), until)  # type: ignore[arg-type]
+                    sent = want
+                for got in source.states():
+                    self.t0_ns = got.t0_ns
+                    self.armed = got.armed
+                    k.pauses, k.paused_s = got.pauses, got.paused_s
+                    k.source_states += 1
+                    k.max_source_delay_ms = max(
+                        k.max_source_delay_ms, (now_ns() - got.written_ns) / 1e6
+                    )
+                    self._absorb(got.state, got.info)
+                lag = max(0.0, (now_ns() - self.t0_ns) / 1e9 - self.state.t_s)
+                k.lag_s = lag
+                k.max_lag_s = max(k.max_lag_s, lag)
+                if source.failed:
+                    k.fatal = source.failed
+                    return
+                self._stop.wait(FOLLOW_PERIOD_S)
+        except Exception as exc:  # the loop's last words go to the status line and the report
+            k.fatal = f"physics thread stopped: {type(exc).__name__}: {exc}"
             raise
 
     def tick(self) -> None:
@@ -321,10 +394,11 @@ class World:
             wind_ned_m_s=(float(wind[0]), float(wind[1]), float(wind[2])),
             load_force_ned_n=push,
         )
-        if self.vehicle is not None:
-            state, info = self.vehicle.step(self.state, inputs, self.params, self._dt)
-        else:
-            state, info = ph.step(self.state, inputs, self.params, self._dt)
+        state, info = ph.step(self.state, inputs, self.params, self._dt)
+        self._absorb(state, info)
+
+    def _absorb(self, state: ph.SimState, info: ph.StepInfo) -> None:
+        """A new physics state: publish whatever falls due with it (pose, truth, capture)."""
         with self._lock:
             self.state, self.last_info = state, info
         k = self.counters

@@ -1,0 +1,565 @@
+"""The Betaflight SITL bridge: the rigid body, its load and the firmware's UDP links in a
+process of their own, at real-time priority where permitted.
+
+``loadcam sim --fc betaflight-sitl`` starts it (``python -m loadcam.sim.bridge``) next to
+the firmware. Inside, one loop steps :class:`loadcam.sim.quadx.QuadX` with the cable and
+load (:func:`loadcam.sim.physics.step`) at ``sim.physics_hz`` on the host clock: read the
+firmware's newest motor outputs (UDP 9002), step, send the FDM packet (UDP 9003), publish
+the state. Nothing else runs in that interpreter, so the simulator's Zenoh traffic, camera
+requests and status line (its own process, its own GIL) cannot delay an FDM packet; under
+``SCHED_FIFO`` (``sim.sitl_rt_priority``) the host's other work cannot either, short of
+real-time tasks of its own.
+
+* **State out**: a ring of fixed-size float64 records in a shared file mapping (``RING``,
+  one record per physics step, ``RING_SLOTS`` deep); the simulator's world
+  (:class:`loadcam.sim.world.World` with ``source=``) reads every new record a few
+  milliseconds after it is written and publishes pose, truth and camera frames from it.
+  A reader that falls more than ``RING_SLOTS`` records behind skips the overwritten ones
+  (counted). Each slot carries its sequence number, written last-but-checked (a torn read
+  is detected and counted, never used).
+* **Commands in**: JSON lines on stdin: ``{"go": t_start_ns}`` (simulated time 0 is that
+  host instant), ``{"controls": {"held", "push_ned_n", "push_until_ns"}}``, ``{"stop": 1}``.
+  End of stdin (the simulator died) stops the bridge **and the firmware** (its pid is an
+  argument): nothing outlives the run.
+* **Replies out**: JSON lines on stdout: ``{"ready": {...}}`` once bound and scheduled (or
+  ``{"error": "one line"}``), ``{"stats": {...}}`` when it stops: FDM packets and rate (the
+  average and the lowest of whole one-second windows), gaps between FDM packets, pauses,
+  how it was scheduled, the slowest step.
+* **Pauses**: when the loop falls more than ``PAUSE_AFTER_S`` behind the host clock (it was
+  not scheduled: a host without real-time priority), simulated time stands still and the
+  host-time origin moves on, as the world does for the angle-mode model (counted in the
+  stats and in every record). Shorter lags are caught up step by step; the firmware keeps
+  its clock at 1x through them (constant FDM timestamp, :mod:`loadcam.sim.sitl`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import mmap
+import os
+import select
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+import yaml
+
+from loadcam.config import load_config, to_dict
+from loadcam.sim import physics as ph
+from loadcam.sim import sitl as bf
+from loadcam.sim.quadx import QuadX
+from loadcam.sim.world import SourceState, params_from_config, start_position
+from loadcam.timing import now_ns
+
+PAUSE_AFTER_S = 0.5  # further behind the host clock than this: pause, not catch up
+RING_SLOTS = 4096  # records kept (8 s at 500 Hz)
+READY_TIMEOUT_S = 30.0
+STOP_TIMEOUT_S = 5.0
+
+# One record per physics step, float64 each.
+F_SEQ, F_T, F_T0_NS, F_WRITTEN_NS = 0, 1, 2, 3
+F_X = 4  # .. F_X + N_STATE - 1
+F_TENSION = F_X + ph.N_STATE
+F_SLACK, F_JERK, F_GROUND = F_TENSION + 1, F_TENSION + 2, F_TENSION + 3
+F_MOTORS = F_GROUND + 1  # 4
+F_PAUSES, F_PAUSED_S = F_MOTORS + 4, F_MOTORS + 5
+RECORD = F_PAUSED_S + 1
+HEADER = 8  # int64: [0] records written, [1] RECORD, [2] RING_SLOTS
+
+
+class StateRing:
+    """Fixed-size records in a shared file mapping: one writer (the bridge), one reader.
+
+    The writer fills a slot with its sequence number set to -1, then the data, then the
+    sequence number, then bumps the header's count; the reader copies a slot and keeps it
+    only if its sequence number is the one it expects before and after the copy."""
+
+    def __init__(self, path: Path, *, create: bool, slots: int = RING_SLOTS) -> None:
+        self.path = path
+        size = HEADER * 8 + slots * RECORD * 8
+        if create:
+            with path.open("wb") as f:
+                f.truncate(size)
+        self._file = path.open("r+b")
+        self._map = mmap.mmap(self._file.fileno(), size)
+        self.header = np.frombuffer(self._map, dtype=np.int64, count=HEADER)
+        self.slots = np.frombuffer(
+            self._map, dtype=np.float64, count=slots * RECORD, offset=HEADER * 8
+        ).reshape(slots, RECORD)
+        self.n = slots
+        if create:
+            self.header[:] = 0
+            self.header[1], self.header[2] = RECORD, slots
+        elif int(self.header[1]) != RECORD or int(self.header[2]) != slots:
+            raise ValueError(f"{path}: not a state ring of this layout")
+        self.next = 0  # reader: the next sequence number to read
+        self.skipped = 0  # reader: records overwritten before they were read
+        self.torn = 0  # reader: records changed while being read
+
+    def write(self, record: np.ndarray) -> None:
+        seq = int(self.header[0])
+        slot = self.slots[seq % self.n]
+        slot[F_SEQ] = -1.0
+        slot[1:] = record[1:]
+        slot[F_SEQ] = float(seq)
+        self.header[0] = seq + 1
+
+    def read_new(self) -> list[np.ndarray]:
+        head = int(self.header[0])
+        if head - self.next > self.n - 16:  # keep clear of the slot being written
+            first = head - (self.n - 16)
+            self.skipped += first - self.next
+            self.next = first
+        out = []
+        for seq in range(self.next, head):
+            slot = self.slots[seq % self.n]
+            rec = slot.copy()
+            if rec[F_SEQ] != seq or slot[F_SEQ] != seq:
+                self.torn += 1
+                continue
+            out.append(rec)
+        self.next = head
+        return out
+
+    def newest(self) -> np.ndarray | None:
+        """A copy of the newest record (the reader's position does not move)."""
+        head = int(self.header[0])
+        if head == 0:
+            return None
+        for _ in range(3):
+            rec = self.slots[(head - 1) % self.n].copy()
+            if rec[F_SEQ] == head - 1:
+                return rec
+        return None
+
+    def close(self) -> None:
+        # Views into the mapping must go before it can close.
+        del self.header, self.slots
+        with contextlib.suppress(BufferError):
+            self._map.close()
+        self._file.close()
+
+
+def source_state(rec: np.ndarray) -> SourceState:
+    motors = rec[F_MOTORS : F_MOTORS + 4]
+    return SourceState(
+        state=ph.SimState(rec[F_X : F_X + ph.N_STATE].copy(), float(rec[F_T])),
+        info=ph.StepInfo(
+            float(rec[F_TENSION]), bool(rec[F_SLACK]), bool(rec[F_JERK]), bool(rec[F_GROUND])
+        ),
+        armed=float(motors.max()) > bf.ARMED_MOTOR_MIN,
+        t0_ns=int(rec[F_T0_NS]),
+        written_ns=int(rec[F_WRITTEN_NS]),
+        pauses=int(rec[F_PAUSES]),
+        paused_s=float(rec[F_PAUSED_S]),
+        motors=(float(motors[0]), float(motors[1]), float(motors[2]), float(motors[3])),
+    )
+
+
+# ---------------------------------------------------------------- the bridge process
+
+
+@dataclass
+class BridgeStats:
+    scheduling: str = "normal"
+    steps: int = 0
+    duration_s: float = 0.0
+    fdm_hz: float = 0.0  # packets / seconds since the first one
+    fdm_hz_min_1s: float = 0.0  # the fewest packets in a whole one-second window
+    fdm_sent: int = 0
+    motor_packets: int = 0
+    bad_motor_packets: int = 0
+    max_fdm_gap_s: float = 0.0
+    fdm_gaps_over_10ms: int = 0
+    fdm_gaps_over_100ms: int = 0
+    pauses: int = 0
+    paused_s: float = 0.0
+    max_lag_s: float = 0.0  # the physics behind the host clock, worst case
+    max_step_ms: float = 0.0  # the slowest physics step (compute only)
+    mean_step_ms: float = 0.0
+    stopped_by: str = ""
+
+
+class _Commands:
+    """Non-blocking JSON lines from a file descriptor."""
+
+    def __init__(self, fd: int) -> None:
+        self.fd = fd
+        self.buf = b""
+        self.eof = False
+
+    def poll(self, timeout_s: float = 0.0) -> list[dict[str, Any]]:
+        out: list[dict[str, Any]] = []
+        ready, _, _ = select.select([self.fd], [], [], timeout_s)
+        if not ready:
+            return out
+        data = os.read(self.fd, 65536)
+        if not data:
+            self.eof = True
+            return out
+        self.buf += data
+        while b"\n" in self.buf:
+            line, self.buf = self.buf.split(b"\n", 1)
+            with contextlib.suppress(ValueError):
+                msg = json.loads(line)
+                if isinstance(msg, dict):
+                    out.append(msg)
+        return out
+
+
+def _reply(out: IO[str], **msg: Any) -> None:
+    out.write(json.dumps(msg) + "\n")
+    out.flush()
+
+
+def _stop_firmware(pid: int) -> None:
+    if pid <= 0:
+        return
+    with contextlib.suppress(ProcessLookupError, PermissionError):
+        os.kill(pid, signal.SIGTERM)
+        for _ in range(30):
+            time.sleep(0.1)
+            os.kill(pid, 0)  # raises once it is gone
+        os.kill(pid, signal.SIGKILL)
+
+
+def run_bridge(cfg: Any, ring: StateRing, commands: _Commands, out: IO[str], fw_pid: int) -> int:
+    """The bridge's loop (module docstring); returns the exit code."""
+    stats = BridgeStats(scheduling=bf.set_realtime(0, cfg.sim.sitl_rt_priority))
+    try:
+        link = bf.FdmLink()
+    except bf.SitlError as exc:
+        _reply(out, error=str(exc))
+        return 2
+    params = params_from_config(cfg)
+    quad = QuadX(bf.quad_params(cfg))
+    state = ph.landed_state(params, start_position(cfg)[:2])
+    dt = 1.0 / cfg.sim.physics_hz
+    gust_params = ph.GustParams(
+        tuple(cfg.sim.wind_ned_m_s),  # type: ignore[arg-type]
+        cfg.sim.gust_sigma_m_s,
+        cfg.sim.gust_tau_s,
+    )
+    rng = np.random.default_rng(cfg.sim.seed)
+    gust = np.zeros(3)
+    held, push, push_until_ns = False, (0.0, 0.0, 0.0), -1
+    _reply(out, ready={"pid": os.getpid(), "scheduling": stats.scheduling, "dt_s": dt})
+    t0_ns = -1
+    while t0_ns < 0:  # wait for the world's start
+        for msg in commands.poll(0.5):
+            if "go" in msg:
+                t0_ns = int(msg["go"])
+            if "stop" in msg:
+                _reply(out, stats=asdict(stats))
+                link.close()
+                return 0
+        if commands.eof:
+            _stop_firmware(fw_pid)
+            link.close()
+            return 1
+    rec = np.zeros(RECORD)
+    step_s_total = 0.0
+    first_fdm_ns = 0
+    windows: dict[int, int] = {}
+    stop = ""
+    while not stop:
+        now = now_ns()
+        behind = (now - t0_ns) / 1e9 - state.t_s
+        if behind > PAUSE_AFTER_S:
+            shift = behind - dt
+            t0_ns += round(shift * 1e9)
+            stats.pauses += 1
+            stats.paused_s += shift
+            behind = dt
+        stats.max_lag_s = max(stats.max_lag_s, behind)
+        while state.t_s + dt <= (now_ns() - t0_ns) / 1e9:
+            c0 = time.perf_counter()
+            motors = link.read_motors()
+            host_t = t0_ns + round(state.t_s * 1e9)
+            if gust_params.sigma_m_s > 0:
+                gust = ph.gust_step(gust, gust_params, rng, dt)
+            wind = np.asarray(gust_params.mean_ned_m_s) + gust
+            inputs = ph.Inputs(
+                motors_on=link.armed,
+                held=held,
+                wind_ned_m_s=(float(wind[0]), float(wind[1]), float(wind[2])),
+                load_force_ned_n=push if host_t < push_until_ns else (0.0, 0.0, 0.0),
+            )
+            state, info = quad.step(state, motors, inputs, params, dt)
+            link.send_fdm(quad, state)
+            sent = now_ns()
+            if not first_fdm_ns:
+                first_fdm_ns = sent
+            w = (sent - first_fdm_ns) // 1_000_000_000
+            windows[w] = windows.get(w, 0) + 1
+            rec[F_T], rec[F_T0_NS], rec[F_WRITTEN_NS] = state.t_s, t0_ns, sent
+            rec[F_X : F_X + ph.N_STATE] = state.x
+            rec[F_TENSION : F_GROUND + 1] = (
+                info.tension_n,
+                info.slack,
+                info.jerk,
+                info.ground_contact,
+            )
+            rec[F_MOTORS : F_MOTORS + 4] = motors
+            rec[F_PAUSES], rec[F_PAUSED_S] = stats.pauses, stats.paused_s
+            ring.write(rec)
+            stats.steps += 1
+            cost = time.perf_counter() - c0
+            step_s_total += cost
+            stats.max_step_ms = max(stats.max_step_ms, 1000 * cost)
+        for msg in commands.poll(0.0):
+            if "controls" in msg:
+                c = msg["controls"]
+                held = bool(c.get("held", False))
+                p = c.get("push_ned_n") or (0.0, 0.0, 0.0)
+                push = (float(p[0]), float(p[1]), float(p[2]))
+                push_until_ns = int(c.get("push_until_ns", -1))
+            if "stop" in msg:
+                stop = "stop command"
+        if commands.eof:
+            stop = "the simulator went away (stdin closed)"
+            break
+        wait = (t0_ns + round((state.t_s + dt) * 1e9) - now_ns()) / 1e9
+        if wait > 0:
+            time.sleep(wait)
+    k = link.counters
+    stats.duration_s = (now_ns() - first_fdm_ns) / 1e9 if first_fdm_ns else 0.0
+    stats.fdm_sent, stats.motor_packets = k.fdm_sent, k.motor_packets
+    stats.bad_motor_packets, stats.max_fdm_gap_s = k.bad_motor_packets, k.max_fdm_gap_s
+    stats.fdm_gaps_over_10ms, stats.fdm_gaps_over_100ms = (
+        k.fdm_gaps_over_10ms,
+        k.fdm_gaps_over_100ms,
+    )
+    if stats.duration_s > 0:
+        stats.fdm_hz = k.fdm_sent / stats.duration_s
+    whole = [n for w, n in windows.items() if w < stats.duration_s - 1.0]
+    stats.fdm_hz_min_1s = float(min(whole)) if whole else 0.0
+    stats.mean_step_ms = 1000 * step_s_total / max(1, stats.steps)
+    stats.stopped_by = stop
+    link.close()
+    if commands.eof:
+        _stop_firmware(fw_pid)
+        return 1
+    _reply(out, stats=asdict(stats))
+    return 0
+
+
+def main(argv: list[str]) -> int:
+    """``python -m loadcam.sim.bridge CONFIG RING FIRMWARE_PID`` (started by :class:`Bridge`)."""
+    if len(argv) != 3:
+        print("usage: python -m loadcam.sim.bridge CONFIG RING FIRMWARE_PID", file=sys.stderr)
+        return 2
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the simulator stops it (stop / stdin EOF)
+    cfg = load_config(argv[0])
+    ring = StateRing(Path(argv[1]), create=False)
+    try:
+        return run_bridge(cfg, ring, _Commands(sys.stdin.fileno()), sys.stdout, int(argv[2]))
+    finally:
+        ring.close()
+
+
+# ---------------------------------------------------------------- the simulator's side
+
+
+class BridgeError(bf.SitlError):
+    """The bridge process failed (one line)."""
+
+
+class Bridge:
+    """The simulator's handle on the bridge process: start, ``go``, controls, the states
+    it wrote (:meth:`states`, the world's ``source``), stop with its stats."""
+
+    def __init__(self, cfg: Any, workdir: Path, firmware_pid: int) -> None:
+        self.cfg, self.workdir, self.firmware_pid = cfg, workdir, firmware_pid
+        self.proc: subprocess.Popen[str] | None = None
+        self.ring: StateRing | None = None
+        self.ready: dict[str, Any] = {}
+        self.stats: dict[str, Any] | None = None
+        self.log_path = workdir / "bridge.log"
+        self._ring_path = _ring_path(workdir)
+
+    @property
+    def motors(self) -> tuple[float, float, float, float]:
+        """The firmware's newest motor outputs (as the bridge last stepped with them)."""
+        rec = self.ring.newest() if self.ring is not None else None
+        if rec is None:
+            return (0.0, 0.0, 0.0, 0.0)
+        m = rec[F_MOTORS : F_MOTORS + 4]
+        return (float(m[0]), float(m[1]), float(m[2]), float(m[3]))
+
+    @property
+    def armed(self) -> bool:
+        return max(self.motors) > bf.ARMED_MOTOR_MIN
+
+    @property
+    def steps(self) -> int:
+        """Physics steps written so far."""
+        return int(self.ring.header[0]) if self.ring is not None else 0
+
+    @property
+    def failed(self) -> str:
+        """Why the bridge process is gone while it should run ('' while it runs)."""
+        if self.proc is None or self.stats is not None:
+            return ""
+        code = self.proc.poll()
+        if code is None:
+            return ""
+        return f"the SITL bridge process exited {code} (see {self.log_path})"
+
+    def start(self, warn: Any = None) -> None:
+        self.workdir.mkdir(parents=True, exist_ok=True)
+        cfg_path = self.workdir / "bridge-config.yaml"
+        cfg_path.write_text(yaml.safe_dump(to_dict(self.cfg), sort_keys=False), encoding="utf-8")
+        self.ring = StateRing(self._ring_path, create=True)
+        log = self.log_path.open("wb")
+        self.proc = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "loadcam.sim.bridge",
+                str(cfg_path),
+                str(self._ring_path),
+                str(self.firmware_pid),
+            ],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=log,
+            text=True,
+            start_new_session=True,  # a Ctrl-C reaches the simulator, which stops it
+            env=dict(os.environ, PYTHONUNBUFFERED="1"),
+        )
+        log.close()
+        msg = self._reply(READY_TIMEOUT_S)
+        if "error" in msg:
+            raise BridgeError(str(msg["error"]))
+        if "ready" not in msg:
+            raise BridgeError(f"the SITL bridge did not start (see {self.log_path})")
+        self.ready = msg["ready"]
+        how = str(self.ready.get("scheduling", ""))
+        if self.cfg.sim.sitl_rt_priority > 0 and not how.startswith("SCHED_FIFO"):
+            (warn or _warn)(
+                f"loadcam sim: warning: the SITL bridge runs at {how}; FDM may stall on a "
+                "loaded host (root or CAP_SYS_NICE gives it real-time priority)"
+            )
+
+    def _reply(self, timeout_s: float) -> dict[str, Any]:
+        assert self.proc is not None and self.proc.stdout is not None
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            ready, _, _ = select.select([self.proc.stdout], [], [], 0.1)
+            if ready:
+                line = self.proc.stdout.readline()
+                if not line:
+                    return {}
+                with contextlib.suppress(ValueError):
+                    msg = json.loads(line)
+                    if isinstance(msg, dict):
+                        return msg
+            elif self.proc.poll() is not None:
+                return {}
+        return {}
+
+    def _send(self, **msg: Any) -> None:
+        if self.proc is None or self.proc.stdin is None:
+            return
+        with contextlib.suppress(OSError, ValueError):
+            self.proc.stdin.write(json.dumps(msg) + "\n")
+            self.proc.stdin.flush()
+
+    # ---- the world's source
+
+    def go(self, t_start_ns: int) -> None:
+        self._send(go=t_start_ns)
+
+    def set_controls(
+        self, held: bool, push_ned_n: tuple[float, float, float], push_until_ns: int
+    ) -> None:
+        self._send(
+            controls={
+                "held": held,
+                "push_ned_n": list(push_ned_n),
+                "push_until_ns": push_until_ns,
+            }
+        )
+
+    def states(self) -> list[SourceState]:
+        if self.ring is None:
+            return []
+        return [source_state(r) for r in self.ring.read_new()]
+
+    @property
+    def read_counters(self) -> dict[str, int]:
+        r = self.ring
+        return {"skipped": r.skipped, "torn": r.torn} if r is not None else {}
+
+    # ---- end
+
+    def stop(self) -> dict[str, Any]:
+        """Stop the loop; its stats (also kept in ``self.stats``). Idempotent."""
+        if self.stats is not None or self.proc is None:
+            return self.stats or {}
+        if self.proc.poll() is None:
+            self._send(stop=1)
+            msg = self._reply(STOP_TIMEOUT_S)
+            self.stats = dict(msg.get("stats") or {})
+        else:
+            self.stats = {}
+        self.stats.update({f"ring_{k}": v for k, v in self.read_counters.items()})
+        return self.stats
+
+    def close(self) -> None:
+        if self.proc is not None:
+            if self.stats is None and self.proc.poll() is None:
+                self.stop()
+            for stream in (self.proc.stdin, self.proc.stdout):
+                with contextlib.suppress(OSError):
+                    if stream is not None:
+                        stream.close()
+            try:
+                self.proc.wait(timeout=STOP_TIMEOUT_S)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(timeout=STOP_TIMEOUT_S)
+        if self.ring is not None:
+            self.ring.close()
+            self.ring = None
+        with contextlib.suppress(FileNotFoundError):
+            self._ring_path.unlink()
+
+    def __enter__(self) -> Bridge:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _ring_path(workdir: Path) -> Path:
+    """A RAM-backed file where the host has one (/dev/shm), else the run's folder."""
+    shm = Path("/dev/shm")
+    name = f"loadcam-sitl-bridge-{os.getpid()}-{time.monotonic_ns()}.ring"
+    return shm / name if shm.is_dir() and os.access(shm, os.W_OK) else workdir / name
+
+
+def _warn(text: str) -> None:
+    print(text, file=sys.stderr, flush=True)
+
+
+def start_bridge(fc: bf.BetaflightSitl, warn: Any = None) -> Bridge:
+    """Start the bridge for the running firmware ``fc`` (``fc.bridge`` is set: the
+    world's flight-controller port reads the armed state from it; ``fc.close()`` stops it)."""
+    if fc.proc is None:
+        raise bf.SitlError("start the firmware before its bridge")
+    bridge = Bridge(fc.cfg, fc.workdir, firmware_pid=fc.proc.pid)
+    fc.bridge = bridge
+    bridge.start(warn=warn)
+    return bridge
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(sys.argv[1:]))

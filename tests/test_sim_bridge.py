@@ -1,0 +1,226 @@
+"""The SITL bridge process (loadcam/sim/bridge.py) with its real parts and no firmware:
+the test plays the firmware on the real UDP ports (it receives the FDM packets on 9003 and
+sends motor outputs to 9002), the bridge runs as its own OS process, its states come back
+through the shared-memory ring, and a World follows it publishing over real Zenoh.
+
+The firmware's ports are fixed (one SITL per host): when another run holds them these
+tests skip with that reason. No wall-clock assertions: rates are printed, counts compared.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import socket
+import struct
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import free_port
+
+from loadcam.bus.session import Bus, open_session
+from loadcam.config import Config
+from loadcam.sim import bridge as br
+from loadcam.sim import physics as ph
+from loadcam.sim import sitl
+from loadcam.sim.world import World
+
+
+def _cfg(priority: int = 0) -> Config:
+    cfg = Config()
+    return dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, sitl_rt_priority=priority))
+
+
+@pytest.fixture
+def fdm_port() -> Iterator[socket.socket]:
+    """UDP 9003 bound here (where the firmware would listen), or skip."""
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        s.bind(("127.0.0.1", sitl.FDM_PORT))
+    except OSError as exc:
+        s.close()
+        pytest.skip(f"UDP {sitl.FDM_PORT} is taken ({exc}): a SITL runs on this host")
+    s.settimeout(5.0)
+    yield s
+    s.close()
+
+
+@pytest.fixture
+def stand_in() -> Iterator[subprocess.Popen[bytes]]:
+    """A process standing in for the firmware (the bridge must stop it if we die)."""
+    p = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(120)"])
+    yield p
+    if p.poll() is None:
+        p.kill()
+    p.wait(timeout=10)
+
+
+def _bridge(tmp_path: Path, pid: int, priority: int = 0) -> br.Bridge:
+    b = br.Bridge(_cfg(priority), tmp_path / "sitl", firmware_pid=pid)
+    try:
+        b.start()
+    except sitl.SitlError as exc:
+        if "cannot bind UDP" in str(exc):
+            pytest.skip(str(exc))
+        raise
+    return b
+
+
+def test_ring_keeps_order_skips_overwritten_and_rejects_torn(tmp_path: Path) -> None:
+    ring = br.StateRing(tmp_path / "r", create=True, slots=64)
+    reader = br.StateRing(tmp_path / "r", create=False, slots=64)
+    rec = np.zeros(br.RECORD)
+    for i in range(10):
+        rec[br.F_T] = i * 0.002
+        ring.write(rec)
+    got = reader.read_new()
+    assert [round(r[br.F_T] / 0.002) for r in got] == list(range(10))
+    assert [int(r[br.F_SEQ]) for r in got] == list(range(10))
+    assert reader.read_new() == []
+    for i in range(10, 200):  # far more than the ring holds
+        rec[br.F_T] = i * 0.002
+        ring.write(rec)
+    got = reader.read_new()
+    assert reader.skipped == 200 - 10 - len(got) and len(got) == 64 - 16
+    assert int(got[-1][br.F_SEQ]) == 199
+    ring.write(rec)
+    ring.slots[200 % 64][br.F_SEQ] = -1.0  # as if the writer were inside that slot
+    assert reader.read_new() == [] and reader.torn == 1
+    assert reader.newest() is None or int(reader.newest()[br.F_SEQ]) == 200  # type: ignore[index]
+    with pytest.raises(ValueError, match="not a state ring"):
+        br.StateRing(tmp_path / "r", create=False, slots=32)
+    reader.close()
+    ring.close()
+
+
+def test_set_realtime_reports_a_refusal_instead_of_raising() -> None:
+    assert sitl.set_realtime(0, 0).startswith("normal")
+    got = sitl.set_realtime(0, 1000)  # out of range for SCHED_FIFO: refused by the kernel
+    assert got.startswith("normal (SCHED_FIFO refused")
+
+
+def test_bridge_process_flies_on_motor_packets_and_streams_fdm(
+    tmp_path: Path, fdm_port: socket.socket, stand_in: subprocess.Popen[bytes]
+) -> None:
+    b = _bridge(tmp_path, stand_in.pid)
+    try:
+        assert b.ready["pid"] != stand_in.pid and b.proc is not None
+        assert b.proc.pid == b.ready["pid"]
+        b.go(time.monotonic_ns())
+        packet, _ = fdm_port.recvfrom(256)  # the first FDM packet
+        v = struct.unpack("<18d", packet)
+        assert len(packet) == 144 and v[0] == sitl.FDM_TIMESTAMP_S
+        assert v[4:7] == pytest.approx((0.0, 0.0, -9.80665), abs=1e-6)  # standing level
+        motors = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        seen: list[br.SourceState] = []
+        t_fdm = [v[0]]
+        deadline = time.monotonic() + 30.0
+        while time.monotonic() < deadline:
+            packet, _ = fdm_port.recvfrom(256)
+            t_fdm.append(struct.unpack("<18d", packet)[0])
+            motors.sendto(struct.pack("<4f", 0.6, 0.6, 0.6, 0.6), ("127.0.0.1", sitl.MOTOR_PORT))
+            motors.sendto(b"short", ("127.0.0.1", sitl.MOTOR_PORT))  # counted, not used
+            seen += b.states()
+            if seen and -seen[-1].state.vehicle_pos[2] > 0.5:
+                break
+        motors.close()
+        assert seen, "no state came back through the ring"
+        assert seen[-1].armed and seen[-1].motors == pytest.approx((0.6,) * 4)
+        assert -seen[-1].state.vehicle_pos[2] > 0.5, "the motor outputs did not lift it"
+        ts = [s.state.t_s for s in seen]
+        assert all(b2 > a for a, b2 in itertools.pairwise(ts)), "states out of order"
+        assert set(t_fdm) == {sitl.FDM_TIMESTAMP_S}  # the firmware clock stays at 1x
+        stats = b.stop()
+        print("bridge stats:", stats)
+        assert stats["steps"] == stats["fdm_sent"] >= len(seen)
+        assert stats["bad_motor_packets"] > 0 and stats["motor_packets"] > 0
+        assert stats["scheduling"].startswith("normal") and stats["stopped_by"] == "stop command"
+        assert stats["ring_torn"] == 0
+    finally:
+        b.close()
+    assert b.proc is not None and b.proc.poll() == 0
+    assert stand_in.poll() is None  # a normal stop leaves the firmware to its owner
+
+
+def test_bridge_stops_the_firmware_when_the_simulator_goes_away(
+    tmp_path: Path, fdm_port: socket.socket, stand_in: subprocess.Popen[bytes]
+) -> None:
+    b = _bridge(tmp_path, stand_in.pid)
+    b.go(time.monotonic_ns())
+    fdm_port.recvfrom(256)
+    assert b.proc is not None and b.proc.stdin is not None
+    b.proc.stdin.close()  # what the kernel does when the simulator dies
+    assert b.proc.wait(timeout=30) == 1
+    assert stand_in.wait(timeout=30) is not None  # stopped by the bridge
+    b.stats = {}  # nothing left to stop
+    b.close()
+
+
+class _Recorder:
+    """The world's publisher: what it would put on the bus, kept in memory."""
+
+    def __init__(self, bus: Bus) -> None:
+        self.bus = bus
+
+    def publish(self, topic: str, fields: dict, *, t_ns: int | None = None) -> object:  # type: ignore[type-arg]
+        return self.bus.publish(topic, fields, t_ns=t_ns)
+
+    def put_raw(self, topic: str, payload: bytes, attachment: bytes | None = None) -> None:
+        self.bus.put_raw(topic, payload, attachment)
+
+
+def test_world_follows_the_bridge_and_publishes_its_states(
+    tmp_path: Path, fdm_port: socket.socket, stand_in: subprocess.Popen[bytes]
+) -> None:
+    cfg = _cfg()
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    bus = Bus(open_session(cfg.bus, listen=[ep], connect=[]), "bridge1")
+    ground = Bus(
+        open_session(cfg.bus, listen=[f"tcp/127.0.0.1:{free_port()}"], connect=[ep]), "bridge1"
+    )
+    pose = ground.latest("vehicle/pose")
+    truth = ground.latest("sim/truth")
+    b = _bridge(tmp_path, stand_in.pid)
+    fc = sitl.BetaflightSitl(Path("/nonexistent"), cfg, tmp_path / "sitl")
+    fc.bridge = b
+    world = World(cfg, fc, _Recorder(bus), source=b)
+    motors = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        world.start()
+        world.controls.held = True  # on the stand: it must not climb
+        deadline = time.monotonic() + 30.0
+        while time.monotonic() < deadline:
+            fdm_port.recvfrom(256)
+            motors.sendto(struct.pack("<4f", 0.6, 0.6, 0.6, 0.6), ("127.0.0.1", sitl.MOTOR_PORT))
+            if world.counters.source_states > 300 and pose.get() is not None:
+                break
+        state, _ = world.snapshot()
+        assert world.armed and fc.state().armed
+        held_z = float(state.vehicle_pos[2])
+        assert held_z == pytest.approx(ph.landed_state(world.params).vehicle_pos[2], abs=1e-6)
+        world.controls.held = False  # released: now the motors lift it
+        while time.monotonic() < deadline:
+            fdm_port.recvfrom(256)
+            motors.sendto(struct.pack("<4f", 0.6, 0.6, 0.6, 0.6), ("127.0.0.1", sitl.MOTOR_PORT))
+            p = pose.get()
+            if p is not None and -p.pos_ned_m[2] > 0.5:
+                break
+        p = pose.get()
+        assert p is not None and -p.pos_ned_m[2] > 0.5, "vehicle/pose did not follow the climb"
+        t = truth.get()
+        assert t is not None and t.armed
+        assert world.counters.source_states == world.counters.steps
+        print("world:", dataclasses.asdict(world.counters))
+    finally:
+        motors.close()
+        world.stop()
+        stats = b.stop()
+        b.close()
+        ground.close()
+        bus.close()
+    assert stats["ring_skipped"] == 0 and stats["ring_torn"] == 0

@@ -43,7 +43,7 @@ import signal
 import subprocess
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import IO, Any
 
@@ -166,18 +166,14 @@ def source_state(rec: np.ndarray) -> SourceState:
 
 
 @dataclass
-class BridgeStats:
+class BridgeStats(bf.LinkCounters):
+    """The link's counters and the loop's own figures (the run report's ``sitl``)."""
+
     scheduling: str = "normal"
     steps: int = 0
     duration_s: float = 0.0
     fdm_hz: float = 0.0  # packets / seconds since the first one
     fdm_hz_min_1s: float = 0.0  # the fewest packets in a whole one-second window
-    fdm_sent: int = 0
-    motor_packets: int = 0
-    bad_motor_packets: int = 0
-    max_fdm_gap_s: float = 0.0
-    fdm_gaps_over_10ms: int = 0
-    fdm_gaps_over_100ms: int = 0
     pauses: int = 0
     paused_s: float = 0.0
     max_lag_s: float = 0.0  # the physics behind the host clock, worst case
@@ -329,13 +325,9 @@ def run_bridge(cfg: Any, ring: StateRing, commands: _Commands, out: IO[str], fw_
         if wait > 0:
             time.sleep(wait)
     k = link.counters
+    for f in fields(bf.LinkCounters):
+        setattr(stats, f.name, getattr(k, f.name))
     stats.duration_s = (now_ns() - first_fdm_ns) / 1e9 if first_fdm_ns else 0.0
-    stats.fdm_sent, stats.motor_packets = k.fdm_sent, k.motor_packets
-    stats.bad_motor_packets, stats.max_fdm_gap_s = k.bad_motor_packets, k.max_fdm_gap_s
-    stats.fdm_gaps_over_10ms, stats.fdm_gaps_over_100ms = (
-        k.fdm_gaps_over_10ms,
-        k.fdm_gaps_over_100ms,
-    )
     if stats.duration_s > 0:
         stats.fdm_hz = k.fdm_sent / stats.duration_s
     whole = [n for w, n in windows.items() if w < stats.duration_s - 1.0]

@@ -20,7 +20,7 @@ from loadcam.msp.messages import (
     multiple_msp_request,
 )
 from loadcam.msp.pacing import LinkPacer
-from loadcam.sim.fc import SimFlightController
+from loadcam.sim.fc import FcClock, SimFlightController, SimTransport
 
 
 class Clock:
@@ -71,6 +71,29 @@ def test_unlimited_answers_everything_at_once() -> None:
     fc = SimFlightController(clock=Clock())
     burst = b"".join(request_bytes(c, b"") for c in (Cmd.ATTITUDE, Cmd.STATUS, Cmd.ALTITUDE))
     assert _replies(fc.session().feed(burst)) == [Cmd.ATTITUDE, Cmd.STATUS, Cmd.ALTITUDE]
+
+
+def test_an_in_process_client_waits_on_the_fc_clock() -> None:
+    """sim --fast's link: the simulated clock stands still, the client's waits for queued
+    replies advance the FC's own clock (FcClock), one serial-task period per request."""
+    sim_s = [100.0005]
+    clock = FcClock(lambda: sim_s[0])
+    fc = SimFlightController(clock=clock, msp_rate_hz=100.0)
+    client = MspClient(SimTransport(fc, sleep=clock.sleep), timeout_s=0.5, retries=0)
+    client.set_raw_rc(RcCommand(throttle=1000, aux=(2000,)))
+    client.status()
+    client.attitude()
+    # one run per request (the client's first contact asks MSP_API_VERSION too): at .010,
+    # .020, .030 and .040; no host time went into waiting
+    assert fc.counters["frames_rx"] == 4
+    assert clock() == pytest.approx(100.040)
+    assert fc.state().t_s == pytest.approx(100.040)
+    last = fc.last_rc()
+    assert last is not None and last.aux == (2000,)
+    sim_s[0] = 100.020  # the simulated clock is behind the FC's: the FC never goes back
+    assert clock() == pytest.approx(100.040)
+    sim_s[0] = 100.5
+    assert clock() == 100.5
 
 
 def test_rate_is_validated() -> None:

@@ -8,7 +8,8 @@ processes, stepped by the simulated clock:
 * the same world (:class:`loadcam.sim.world.World`: physics, noise, pose, truth log) and the
   same scenario script (:func:`loadcam.sim.scenarios.script`);
 * the same simulated flight controller (:class:`loadcam.sim.fc.SimFlightController` on
-  the simulated clock) behind the real MSP client (in-process transport, real MSP bytes);
+  the simulated clock, its serial task at ``fc.sim_serial_rate_hz``) behind the real MSP
+  client (in-process transport, real MSP bytes);
 * the controller process's own loop (:class:`loadcam.control.loop.ControlLoop`) at
   ``control.rate_hz``, with in-memory bus ports;
 * vision either ``render`` (the renderer and the tracker pipeline,
@@ -41,7 +42,7 @@ from loadcam.control.recording import Recorder
 from loadcam.msp.client import client_from_config
 from loadcam.schema import Load
 from loadcam.sim import report, scenarios
-from loadcam.sim.fc import SimFlightController, SimTransport
+from loadcam.sim.fc import FcClock, SimFlightController, SimTransport
 from loadcam.sim.physics import swing_angles
 from loadcam.sim.runner import SimError, StatusLine, run_meta
 from loadcam.sim.scenarios import Scenario
@@ -69,9 +70,13 @@ def run_fast(
     out_dir.mkdir(parents=True, exist_ok=True)
     status = status or StatusLine()
     clock_ns = [T0_NS]
-    # Answers at once (no fc.sim_serial_rate_hz): the MSP client waits on the host clock,
-    # and the simulated clock stands still inside a tick.
-    fc = SimFlightController(rcmap=cfg.control.rcmap, clock=lambda: clock_ns[0] / 1e9)
+    # The FC's serial task answers one MSP command per run (fc.sim_serial_rate_hz), as in
+    # the real-time runner; the MSP client's wait for a queued reply advances the FC's clock
+    # (not the host's), so a tick's requests are answered in simulated time.
+    fc_clock = FcClock(lambda: clock_ns[0] / 1e9)
+    fc = SimFlightController(
+        rcmap=cfg.control.rcmap, clock=fc_clock, msp_rate_hz=cfg.fc.sim_serial_rate_hz
+    )
     bus = MemoryPorts(loopback=("vehicle/pose",))
     captures: list[dict[str, Any]] = []
     truth_log = report.CsvLog(out_dir / "truth.csv", report.TRUTH_COLUMNS)
@@ -88,7 +93,7 @@ def run_fast(
         render = make_renderer(cfg)
         tracker = Tracker(cfg, live=True)
 
-    client = client_from_config(cfg, SimTransport(fc))
+    client = client_from_config(cfg, SimTransport(fc, sleep=fc_clock.sleep))
     # the controller's own black box, as the real-time runner's controller writes it
     blackbox = BlackBox(out_dir / "blackbox", flush_s=1.0) if cfg.blackbox.enabled else None
     rec = None if record is None else Recorder(bus, client, record)
@@ -228,6 +233,7 @@ def run_fast(
         meta["counters"] = {
             **world.counters.__dict__,
             "controller": {**loop.counters.values, **counts},
+            "fc": dict(fc.counters),
         }
         meta["slack_steps"] = world.counters.slack_steps
         (out_dir / "scenario.json").write_text(json.dumps(meta, indent=2, default=str) + "\n")

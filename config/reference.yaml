@@ -82,9 +82,9 @@ control:
   max_climb_m_s: 1.0  # [0.0..20.0] height reference climbs at most this fast; 0 = no limit
   max_descent_m_s: 0.7  # [0.0..20.0] height reference descends at most this fast; 0 = no limit
   swing_gain: 2.0  # [0.0..5.0] k_psl: setpoint moves by k_psl*(load-vehicle); used as is while w <= 2.6*wn (L >= 0.98 m at kp_xy 1.5), times (2.6*wn/w)^4 for shorter cables; 0 = off
-  swing_rate_gain_s: 0.0  # [0.0..10.0] lead tau on the swing rate; 0 = auto: k_psl*tau = 1.4/wn (1.14 s at kp_xy 1.5)
+  swing_rate_gain_s: null  # [0.001..10.0] lead tau on the swing rate; null = auto: k_psl*tau = 1.4/wn (1.14 s at kp_xy 1.5)
   swing_filter_s: 0.1  # [0.0..5.0] first-order filter on the setpoint offset
-  swing_max_offset_m: 0.0  # [0.0..20.0] offset limit; 0 = 1.0*L
+  swing_max_offset_m: null  # [0.001..20.0] offset limit; null = 1.0*L
   swing_estimator: "kalman"  # [kalman | none] pendulum Kalman filter, or raw load (thesis)
   swing_bridge_s: 0.3  # [0.0..2.0] longest detection gap the filter bridges
   swing_meas_noise_rad: 0.02  # [0.0001..1.0] load angle measurement noise
@@ -98,8 +98,8 @@ control:
   swing_shaper: "zvd"  # [none | zv | zvd] input shaping of setpoint steps and trajectories in the swing-free modes
   adapt_cable: false  # the swing gains follow the cable length identified in flight
   cable_warn_fraction: 0.1  # [0.01..1.0] warn (flag cable_mismatch) when the identified length is this far from load.cable_length_m
-  load_timeout_s: 0.0  # [0.0..5.0] load stale after; 0 = 3 camera frames
-  load_stream_timeout_s: 0.0  # [0.0..5.0] no load message at all for this long (tracker gone): swing term off at once, no bridging; 0 = 3 camera frames
+  load_timeout_s: null  # [0.001..5.0] load stale after; null = 3 camera frames
+  load_stream_timeout_s: null  # [0.001..5.0] no load message at all for this long (tracker gone): swing term off at once, no bridging; null = 3 camera frames
   pose_source: "bus"  # [bus | msp] vehicle/pose on the bus or MSP GPS
   pose_timeout_s: 0.2  # [0.005..5.0] pose older than this is stale
   pose_jump_m: 0.5  # [0.01..100.0] a pose this far from the last is rejected
@@ -152,7 +152,7 @@ blackbox:
   keep_files: 20  # [1..10000] rotated logs kept (oldest deleted)
 sim:
   physics_hz: 500.0  # [100.0..5000.0] simulator RK4 step rate
-  cable_length_m: 0.0  # [0.0..50.0] the simulated cable's true length; 0 = load.cable_length_m (set it to fly with a wrong config)
+  cable_length_m: null  # [0.05..50.0] the simulated cable's true length; null = load.cable_length_m (set it to fly with a wrong config)
   start_ned_m: [0.0, 0.0, -1.8]  # [-1000.0..0.0] vehicle start, NED
   min_load_height_m: 0.5  # [0.0..100.0] start higher if the load would hang lower than this
   gear_height_m: 0.15  # [0.01..5.0] attachment point height when the vehicle stands landed
@@ -193,7 +193,7 @@ estimate:
   model: ""  # swing model file from `loadcam train` (echo state network); '' = none
   max_error_rad: 0.1  # [0.0..1.0] a camera-free swing estimate is used only below this predicted error
   physics: true  # use the physics predictor (pendulum on measured acceleration)
-  physics_error_rate_rad_s: 0.0  # [0.0..10.0] predictor's error growth; 0 = the model file's, else 0.05
+  physics_error_rate_rad_s: null  # [0.0001..10.0] predictor's error growth; null = the model file's, else 0.05
   online: true  # refine the network's readout in flight while vision is valid
   forget_s: 300.0  # [1.0..1000000.0] on-line refinement forgetting time
   accel_filter_s: 0.0  # [0.0..1.0] low-pass on the acceleration from pose velocities; 0 = none

@@ -39,11 +39,14 @@ def key(
     hi: float | None = None,
     choices: tuple[Any, ...] | None = None,
     length: int | tuple[int, int] | None = None,
+    auto: bool = False,
     doc: str = "",
 ) -> Any:
     """Declare a config key: default, numeric range ``lo..hi`` (inclusive, applied to every
-    element of a list), allowed ``choices``, list ``length`` (n or (min, max)) and a doc line."""
-    meta = {"lo": lo, "hi": hi, "choices": choices, "length": length, "doc": doc}
+    element of a list), allowed ``choices``, list ``length`` (n or (min, max)) and a doc line.
+    ``auto``: the key is ``X | None`` and None (``null`` in YAML) means "derive it"; 0, the
+    old spelling of auto, is refused with that hint so an old config cannot change meaning."""
+    meta = {"lo": lo, "hi": hi, "choices": choices, "length": length, "auto": auto, "doc": doc}
     if factory is not dataclasses.MISSING:
         return field(default_factory=factory, metadata=meta)
     return field(default=default, metadata=meta)
@@ -280,7 +283,7 @@ class ControlConfig:
     max_descent_m_s: float = key(
         0.7, lo=0.0, hi=20.0, doc="height reference descends at most this fast; 0 = no limit"
     )
-    # --- swing damping (eqs 7.34-7.35) and the pendulum filter; 0 = per cable length L
+    # --- swing damping (eqs 7.34-7.35) and the pendulum filter; null = per cable length L
     # (scaled by the pendulum frequency w = sqrt(g/L) against wn = sqrt(kp_xy); control.md)
     swing_gain: float = key(
         2.0,
@@ -289,16 +292,19 @@ class ControlConfig:
         doc="k_psl: setpoint moves by k_psl*(load-vehicle); used as is while w <= 2.6*wn "
         "(L >= 0.98 m at kp_xy 1.5), times (2.6*wn/w)^4 for shorter cables; 0 = off",
     )
-    swing_rate_gain_s: float = key(
-        0.0,
-        lo=0.0,
+    swing_rate_gain_s: float | None = key(
+        None,
+        lo=0.001,
         hi=10.0,
-        doc="lead tau on the swing rate; 0 = auto: k_psl*tau = 1.4/wn (1.14 s at kp_xy 1.5)",
+        auto=True,
+        doc="lead tau on the swing rate; null = auto: k_psl*tau = 1.4/wn (1.14 s at kp_xy 1.5)",
     )
     swing_filter_s: float = key(
         0.1, lo=0.0, hi=5.0, doc="first-order filter on the setpoint offset"
     )
-    swing_max_offset_m: float = key(0.0, lo=0.0, hi=20.0, doc="offset limit; 0 = 1.0*L")
+    swing_max_offset_m: float | None = key(
+        None, lo=0.001, hi=20.0, auto=True, doc="offset limit; null = 1.0*L"
+    )
     swing_estimator: str = key(
         "kalman", choices=("kalman", "none"), doc="pendulum Kalman filter, or raw load (thesis)"
     )
@@ -347,13 +353,16 @@ class ControlConfig:
         doc="warn (flag cable_mismatch) when the identified length is this far from "
         "load.cable_length_m",
     )
-    load_timeout_s: float = key(0.0, lo=0.0, hi=5.0, doc="load stale after; 0 = 3 camera frames")
-    load_stream_timeout_s: float = key(
-        0.0,
-        lo=0.0,
+    load_timeout_s: float | None = key(
+        None, lo=0.001, hi=5.0, auto=True, doc="load stale after; null = 3 camera frames"
+    )
+    load_stream_timeout_s: float | None = key(
+        None,
+        lo=0.001,
         hi=5.0,
+        auto=True,
         doc="no load message at all for this long (tracker gone): swing term off at once, "
-        "no bridging; 0 = 3 camera frames",
+        "no bridging; null = 3 camera frames",
     )
     # --- inputs, safety, modes
     pose_source: str = key("bus", choices=("bus", "msp"), doc="vehicle/pose on the bus or MSP GPS")
@@ -532,11 +541,12 @@ class AirframeConfig:
 @dataclass(frozen=True)
 class SimConfig:
     physics_hz: float = key(500.0, lo=100.0, hi=5000.0, doc="simulator RK4 step rate")
-    cable_length_m: float = key(
-        0.0,
-        lo=0.0,
+    cable_length_m: float | None = key(
+        None,
+        lo=0.05,
         hi=50.0,
-        doc="the simulated cable's true length; 0 = load.cable_length_m (set it to fly "
+        auto=True,
+        doc="the simulated cable's true length; null = load.cable_length_m (set it to fly "
         "with a wrong config)",
     )
     start_ned_m: list[float] = key(
@@ -606,8 +616,12 @@ class EstimateConfig:
         doc="a camera-free swing estimate is used only below this predicted error",
     )
     physics: bool = key(True, doc="use the physics predictor (pendulum on measured acceleration)")
-    physics_error_rate_rad_s: float = key(
-        0.0, lo=0.0, hi=10.0, doc="predictor's error growth; 0 = the model file's, else 0.05"
+    physics_error_rate_rad_s: float | None = key(
+        None,
+        lo=0.0001,
+        hi=10.0,
+        auto=True,
+        doc="predictor's error growth; null = the model file's, else 0.05",
     )
     online: bool = key(True, doc="refine the network's readout in flight while vision is valid")
     forget_s: float = key(300.0, lo=1.0, hi=1e6, doc="on-line refinement forgetting time")
@@ -645,7 +659,7 @@ def _is_number(v: Any) -> bool:
 
 def _check_range(path: str, value: Any, meta: Mapping[str, Any]) -> None:
     lo, hi = meta.get("lo"), meta.get("hi")
-    if lo is None and hi is None:
+    if (lo is None and hi is None) or value is None:
         return
     values = value if isinstance(value, list) else [value]
     for v in values:
@@ -712,6 +726,11 @@ def from_dict(cls: type, data: Mapping[str, Any], path: str = "") -> Any:
         if name not in data:
             continue
         where = f"{path}.{name}" if path else name
+        if f.metadata.get("auto") and _is_number(data[name]) and data[name] == 0:
+            raise ConfigError(
+                f"{where}: 0 no longer means auto; write null for auto, or a value in "
+                f"{f.metadata['lo']}..{f.metadata['hi']}"
+            )
         value = _coerce(where, hints[name], data[name], f.metadata)
         choices = f.metadata.get("choices")
         if choices is not None and value not in choices:

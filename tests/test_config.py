@@ -29,6 +29,41 @@ def test_bad_values_name_the_key(data, needle):
         from_dict(Config, data)
 
 
+AUTO_KEYS = [
+    ("control", "swing_rate_gain_s"),
+    ("control", "swing_max_offset_m"),
+    ("control", "load_timeout_s"),
+    ("control", "load_stream_timeout_s"),
+    ("sim", "cable_length_m"),
+    ("estimate", "physics_error_rate_rad_s"),
+]
+
+
+@pytest.mark.parametrize("section, name", AUTO_KEYS)
+def test_auto_is_null_and_the_old_zero_is_refused(tmp_path, section, name):
+    assert getattr(getattr(Config(), section), name) is None
+    p = tmp_path / "v.yaml"
+    p.write_text(f"{section}:\n  {name}: null\n")
+    assert getattr(getattr(load_config(p), section), name) is None
+    p.write_text(f"{section}:\n  {name}: 0\n")
+    with pytest.raises(ConfigError) as info:
+        load_config(p)
+    message = str(info.value)
+    assert f"{section}.{name}: 0 no longer means auto; write null for auto" in message
+    assert "\n" not in message
+    assert getattr(getattr(from_dict(Config, {section: {name: 0.5}}), section), name) == 0.5
+
+
+def test_auto_keys_are_the_declared_ones():
+    declared = [
+        (section, name)
+        for section, value in vars(Config()).items()
+        for name, f in getattr(type(value), "__dataclass_fields__", {}).items()
+        if f.metadata.get("auto")
+    ]
+    assert sorted(declared) == sorted(AUTO_KEYS)
+
+
 def test_load_file_and_errors(tmp_path):
     p = tmp_path / "v.yaml"
     p.write_text("vehicle: {id: drone7}\nload: {cable_length_m: 2}\n")

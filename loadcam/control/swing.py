@@ -102,14 +102,14 @@ class SwingParams:
             gain=gain,
             rate_gain_s=rate_gain_s,
             filter_s=c.swing_filter_s,
-            max_offset_m=c.swing_max_offset_m or OFFSET_LIMIT_L * length,
+            max_offset_m=_or(c.swing_max_offset_m, OFFSET_LIMIT_L * length),
             estimator=c.swing_estimator,
             bridge_s=c.swing_bridge_s,
             meas_noise_rad=c.swing_meas_noise_rad,
             process_noise=c.swing_process_noise,
-            load_timeout_s=c.load_timeout_s or FRAMES_STALE / cfg.camera.fps,
+            load_timeout_s=_or(c.load_timeout_s, FRAMES_STALE / cfg.camera.fps),
             gate_sigma=c.swing_gate_sigma,
-            stream_timeout_s=c.load_stream_timeout_s or FRAMES_STALE / cfg.camera.fps,
+            stream_timeout_s=_or(c.load_stream_timeout_s, FRAMES_STALE / cfg.camera.fps),
             mass_ratio=mu,
             law=c.swing_law,
             k_angle=acc.k_angle * c.swing_accel_scale,
@@ -174,17 +174,22 @@ def accel_gains(
     return AccelGains(ka1 / k, kr1 / k, z1, w1, w2, z2)
 
 
+def _or(value: float | None, auto: float) -> float:
+    """A config value, or its derived ("auto") value when it is None."""
+    return auto if value is None else value
+
+
 def scaled_gains(
-    swing_gain: float, rate_gain_s: float, length_m: float, kp_xy_per_s2: float
+    swing_gain: float, rate_gain_s: float | None, length_m: float, kp_xy_per_s2: float
 ) -> tuple[float, float]:
     """(k_psl, tau) for a cable of ``length_m`` under a position loop of ``kp_xy_per_s2``
     (module doc): the angle gain ``swing_gain`` rolled off where the pendulum is faster than
-    ``ANGLE_FULL_RATIO`` times the loop's bandwidth, and ``tau`` (0 = auto) such that the rate
+    ``ANGLE_FULL_RATIO`` times the loop's bandwidth, and ``tau`` (None = auto) such that the rate
     term ``k_psl tau`` is ``RATE_LEAD_LOOP / omega_n``."""
     omega = math.sqrt(G / length_m)
     omega_n = math.sqrt(max(kp_xy_per_s2, 1e-6))
     gain = swing_gain * min(1.0, (ANGLE_FULL_RATIO * omega_n / omega) ** ANGLE_ROLL_OFF)
-    if rate_gain_s <= 0:
+    if rate_gain_s is None:
         rate_gain_s = RATE_LEAD_LOOP / (omega_n * gain) if gain > 0 else 0.0
     return gain, rate_gain_s
 

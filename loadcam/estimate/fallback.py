@@ -92,8 +92,8 @@ class EstimateParams:
             except ModelError as exc:
                 error = str(exc)
         rate = e.physics_error_rate_rad_s
-        if model is not None and rate <= 0:
-            rate = model.physics_error_rate_rad_s
+        if rate is None:  # auto: the model file's, else the default
+            rate = model.physics_error_rate_rad_s if model is not None else 0.0
         return cls(
             max_error_rad=e.max_error_rad,
             cable_length_m=cfg.load.cable_length_m,

@@ -142,8 +142,9 @@ def params_from_config(cfg: Config) -> ph.PhysicsParams:
 
 
 def true_cable_length_m(cfg: Config) -> float:
-    """The simulated cable: ``sim.cable_length_m``, or the configured one when that is 0."""
-    return cfg.sim.cable_length_m or cfg.load.cable_length_m
+    """The simulated cable: ``sim.cable_length_m``, or the configured one when that is null."""
+    true_m = cfg.sim.cable_length_m
+    return cfg.load.cable_length_m if true_m is None else true_m
 
 
 def start_position(cfg: Config) -> tuple[float, float, float]:

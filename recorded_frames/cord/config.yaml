@@ -106,16 +106,16 @@ control:
   max_climb_m_s: 1.0
   max_descent_m_s: 0.7
   swing_gain: 2.0
-  swing_rate_gain_s: 0.0
+  swing_rate_gain_s: null
   swing_filter_s: 0.1
-  swing_max_offset_m: 0.0
+  swing_max_offset_m: null
   swing_estimator: kalman
   swing_bridge_s: 0.3
   swing_meas_noise_rad: 0.02
   swing_process_noise: 2.0
   swing_gate_sigma: 6.0
-  load_timeout_s: 0.0
-  load_stream_timeout_s: 0.0
+  load_timeout_s: null
+  load_stream_timeout_s: null
   pose_source: bus
   pose_timeout_s: 0.2
   pose_jump_m: 0.5

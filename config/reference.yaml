@@ -94,6 +94,9 @@ control:
   swing_damping_ratio: 0.3  # [0.0..1.0] accel law: closed-loop damping ratio of the pendulum mode
   swing_accel_scale: 1.0  # [0.0..3.0] accel law: scale on the placed swing gains (1 = as placed)
   swing_lead_s: 0.1  # [0.0..0.5] accel law: damp the swing predicted this far ahead (the attitude loop's lag)
+  fc_attitude_omega_rad_s: 0.0  # [0.0..200.0] accel law: the FC's angle-mode response the swing gains are placed on (natural frequency); 0 = an ideal attitude loop (the closed form, control.md)
+  fc_attitude_damping: 0.25  # [0.05..3.0] accel law: damping ratio of that angle-mode response
+  fc_attitude_delay_s: 0.0  # [0.0..0.3] accel law: delay of that response (RC link + FC)
   swing_reference: "absolute"  # [absolute | equilibrium] damp the whole swing angle, or the swing about the lean the path's acceleration needs (trajectories)
   swing_shaper: "zvd"  # [none | zv | zvd] input shaping of setpoint steps and trajectories in the swing-free modes
   adapt_cable: false  # the swing gains follow the cable length identified in flight
@@ -172,6 +175,7 @@ sim:
   pose_noise_m: 0.002  # [0.0..1.0] vehicle/pose position noise std
   pose_vel_noise_m_s: 0.0  # [0.0..5.0] vehicle/pose velocity noise std (0: the true velocity)
   attitude_noise_deg: 0.1  # [0.0..10.0] FC attitude noise std
+  fc_horizon_error_deg: [0.0, 0.0]  # [-30.0..30.0] the FC's attitude estimate is off by (roll, pitch): angle mode holds the wrong horizon (true attitude = command - error) and the FC reports true + error
   truth_rate_hz: 100.0  # [1.0..1000.0] sim/truth rate
   jpeg_quality: 90  # [10..100] camera/frame JPEG quality
   seed: 1  # [0..2147483647] noise and gust seed

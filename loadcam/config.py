@@ -332,6 +332,19 @@ class ControlConfig:
         hi=0.5,
         doc="accel law: damp the swing predicted this far ahead (the attitude loop's lag)",
     )
+    fc_attitude_omega_rad_s: float = key(
+        0.0,
+        lo=0.0,
+        hi=200.0,
+        doc="accel law: the FC's angle-mode response the swing gains are placed on "
+        "(natural frequency); 0 = an ideal attitude loop (the closed form, control.md)",
+    )
+    fc_attitude_damping: float = key(
+        0.25, lo=0.05, hi=3.0, doc="accel law: damping ratio of that angle-mode response"
+    )
+    fc_attitude_delay_s: float = key(
+        0.0, lo=0.0, hi=0.3, doc="accel law: delay of that response (RC link + FC)"
+    )
     swing_reference: str = key(
         "absolute",
         choices=("absolute", "equilibrium"),
@@ -578,6 +591,14 @@ class SimConfig:
         0.0, lo=0.0, hi=5.0, doc="vehicle/pose velocity noise std (0: the true velocity)"
     )
     attitude_noise_deg: float = key(0.1, lo=0.0, hi=10.0, doc="FC attitude noise std")
+    fc_horizon_error_deg: list[float] = key(
+        factory=lambda: [0.0, 0.0],
+        lo=-30.0,
+        hi=30.0,
+        length=2,
+        doc="the FC's attitude estimate is off by (roll, pitch): angle mode holds the wrong "
+        "horizon (true attitude = command - error) and the FC reports true + error",
+    )
     truth_rate_hz: float = key(100.0, lo=1.0, hi=1000.0, doc="sim/truth rate")
     jpeg_quality: int = key(90, lo=10, hi=100, doc="camera/frame JPEG quality")
     seed: int = key(1, lo=0, hi=2**31 - 1, doc="noise and gust seed")

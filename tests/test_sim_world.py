@@ -5,6 +5,7 @@ carrying the pose, the truth and the rendered JPEG camera frames."""
 from __future__ import annotations
 
 import json
+import math
 import threading
 import time
 from collections.abc import Iterator
@@ -16,7 +17,7 @@ import pytest
 from conftest import free_port
 
 from loadcam.bus.session import Bus, open_session
-from loadcam.config import Config
+from loadcam.config import Config, from_dict
 from loadcam.msp import MspClient, RcCommand
 from loadcam.sim.camera import RenderProcess
 from loadcam.sim.fc import SimFlightController
@@ -26,8 +27,8 @@ ARM = 1800
 
 
 class Rig:
-    def __init__(self) -> None:
-        self.cfg = Config()
+    def __init__(self, cfg: Config | None = None) -> None:
+        self.cfg = cfg or Config()
         self.fc = SimFlightController(rcmap=self.cfg.control.rcmap)
         self.fc_port = self.fc.serve_tcp("127.0.0.1", 0)
         ep = f"tcp/127.0.0.1:{free_port()}"
@@ -98,6 +99,26 @@ def test_armed_over_msp_hover_holds_and_pitch_forward_flies_north(rig: Rig) -> N
     assert truth.armed is True and truth.held is False
     # the load lags behind: it hangs south of the attachment point (negative about-east)
     assert truth.swing_rad[1] < 0
+
+
+def test_a_wrong_fc_horizon_holds_the_wrong_attitude_and_reports_it_level() -> None:
+    """sim.fc_horizon_error_deg: the FC's estimate is 5° right-wing-down of the truth, so
+    with the sticks centred angle mode holds the vehicle 5° left (it flies west) while MSP
+    says it is level."""
+    cfg = from_dict(Config, {"sim": {"fc_horizon_error_deg": [5.0, 0.0]}})
+    r = Rig(cfg)
+    r.world.start()
+    try:
+        r.fly(RcCommand(1500, 1500, 1500, 1000, (ARM,)), 0.5)
+        r.fly(RcCommand(1500, 1500, 1500, 1360, (ARM,)), 0.3)
+        r.world.controls.held = False
+        r.fly(RcCommand(1500, 1500, 1500, 1360, (ARM,)), 1.0)
+        s, _ = r.world.snapshot()
+        assert math.degrees(s.attitude[0]) == pytest.approx(-5.0, abs=0.7)
+        assert s.vehicle_vel[1] < -0.3  # west
+        assert math.degrees(r.pilot.attitude_loadcam().roll) == pytest.approx(0.0, abs=0.7)
+    finally:
+        r.close()
 
 
 def test_camera_frames_are_rendered_jpegs_published_after_the_latency(rig: Rig) -> None:

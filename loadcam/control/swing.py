@@ -45,6 +45,7 @@ from dataclasses import dataclass, field, replace
 
 from loadcam.config import Config
 from loadcam.control.laws import G, Vec3, clamp
+from loadcam.control.margins import AttitudeModel, place_pendulum
 from loadcam.estimate.pendulum import predict_axis
 
 RATE_LEAD_LOOP = 1.4  # default k_psl * tau in units of 1/omega_n = 1/sqrt(kp_xy)
@@ -97,6 +98,21 @@ class SwingParams:
         mu = mass_ratio(cfg)
         zeta = c.swing_damping_ratio
         acc = accel_gains(length, mu, c.kp_xy_per_s2, c.kd_xy_per_s, zeta)
+        if acc.zeta_pendulum > 0 and (c.fc_attitude_omega_rad_s > 0 or c.fc_attitude_delay_s > 0):
+            att = AttitudeModel(
+                c.fc_attitude_omega_rad_s, c.fc_attitude_damping, c.fc_attitude_delay_s
+            )
+            ka, kr = place_pendulum(
+                length,
+                mu,
+                c.kp_xy_per_s2,
+                c.kd_xy_per_s,
+                c.d_filter_s,
+                acc.zeta_pendulum,
+                att,
+                c.swing_lead_s,
+            )
+            acc = replace(acc, k_angle=ka, k_rate=kr)
         return cls(
             cable_length_m=length,
             gain=gain,

@@ -388,8 +388,14 @@ class World:
         if self._gust_params.sigma_m_s > 0:
             self._gust = ph.gust_step(self._gust, self._gust_params, self._rng, self._dt)
         wind = np.asarray(self._gust_params.mean_ned_m_s) + self._gust
+        rc_us = self.rc[:4]
+        err_r, err_p = self.cfg.sim.fc_horizon_error_deg
+        if err_r or err_p:  # (tick runs only without a source: loadcam's own FC model)
+            # angle mode holds its estimate: the true attitude is the command minus the error
+            us = 500.0 / math.degrees(self.params.max_angle_rad)
+            rc_us = (rc_us[0] - err_r * us, rc_us[1] + err_p * us, rc_us[2], rc_us[3])
         inputs = ph.Inputs(
-            rc_us=self.rc[:4],
+            rc_us=rc_us,
             motors_on=self.armed and not self.failsafe,
             held=c.held,
             wind_ned_m_s=(float(wind[0]), float(wind[1]), float(wind[2])),
@@ -428,6 +434,9 @@ class World:
     def measured_attitude(self, state: ph.SimState) -> Attitude:
         sigma = math.radians(self.cfg.sim.attitude_noise_deg)
         r, p, y = state.attitude
+        if self.source is None:  # loadcam's FC model; the firmware has its own estimate
+            err_r, err_p = self.cfg.sim.fc_horizon_error_deg
+            r, p = r + math.radians(err_r), p + math.radians(err_p)
         if sigma > 0:
             dr, dp, dy = self._rng.normal(0.0, sigma, 3)
             r, p, y = r + dr, p + dp, y + dy

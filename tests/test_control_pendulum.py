@@ -17,7 +17,16 @@ G = laws.G
 
 
 def fly(
-    length, seconds, chase=0.0, noise_deg=0.4, swing0=0.1, fps=30.0, hint=1.0, seed=1, steps=True
+    length,
+    seconds,
+    chase=0.0,
+    noise_deg=0.4,
+    swing0=0.1,
+    fps=30.0,
+    hint=1.0,
+    seed=1,
+    steps=True,
+    params=None,
 ):
     """The model with a load swinging from ``swing0`` rad; the vehicle flies to a setpoint
     that steps 0.5 m north and back every 3 s (with ``steps``) through a PD and, with
@@ -28,8 +37,7 @@ def fly(
     rng = random.Random(seed)
     mp = ModelParams(cable_length_m=length, mass_ratio=0.15, attitude_lag_s=0.1)
     s = ModelState(swing=(swing0, 0.4 * swing0))
-    st, p = pendulum.IdParams(), pendulum.PendulumId()
-    st, p = p, st
+    st, p = pendulum.PendulumId(), params or pendulum.IdParams()
     dt, t, next_frame, next_pose = 0.002, 0.0, 0.0, 0.0
     estimates, crossings, last = [], [], s.swing[0]
     noise = math.radians(noise_deg)
@@ -85,6 +93,32 @@ def test_the_vehicle_chasing_its_load_is_corrected_for():
     ready = [e for e in est if e is not None and e.ready]
     assert ready, "no settled estimate while the swing lasted"
     assert ready[-1].length_m == pytest.approx(length, rel=0.05)
+
+
+def test_a_swing_beyond_max_swing_is_left_out():
+    """Two planar pendulums are not the spherical one at large swings (a 45° figure-of-eight
+    swing read 6.6 % long in the simulator): such samples are not used, and the 2 s peak
+    hold keeps out the low-angle samples of the same swing too."""
+    st, _, _ = fly(1.0, 4.0, swing0=0.8, steps=False)  # 46°, still above 20° after 4 s
+    assert st.peak_rad > math.radians(20) and st.weight == 0
+    wide = pendulum.IdParams(max_swing_rad=1.0)
+    st, _, _ = fly(1.0, 4.0, swing0=0.8, steps=False, params=wide)
+    assert st.weight > 50
+
+
+@pytest.mark.parametrize("climb_m_s, used", [(0.0, True), (0.05, True), (1.0, False)])
+def test_a_climb_is_left_out(climb_m_s, used):
+    """While the vehicle climbs (a take-off: the load's gravity is not g, and it may still
+    be on the ground) the swing tells nothing about the cable."""
+    st, p = pendulum.PendulumId(), pendulum.IdParams()
+    w = math.sqrt(G / 1.0)
+    for i in range(600):  # 6 s, poses at 100 Hz, frames at 33 Hz
+        t = i * 0.01
+        st = pendulum.push_pose(st, round(t * 1e9), 0.0, 0.0, -climb_m_s * t)
+        if i % 3 == 0:
+            a = 0.1 * math.cos(w * t)
+            st = pendulum.update(st, round(t * 1e9), a, 0.5 * a, p, 1.0)
+    assert (st.weight > 50) is used
 
 
 def test_no_swing_no_estimate_and_noise_alone_does_not_fake_one():

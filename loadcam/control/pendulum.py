@@ -22,7 +22,10 @@ differencing noise. The regression ``s^2 F sin = -(1/L) (s^2 F x + g F tan) - c 
 over both axes is solved with exponential forgetting (``forget_s``): the noisiest signal,
 the filtered second derivative of the measured tilt, is the regressand, whose noise does
 not bias least squares (as a regressor it pulled L down by 20-70 % at 0.4 deg of vision
-noise); the length's standard error comes from the residuals. Samples with less swing
+noise); the length's standard error comes from the residuals. Each axis has its own
+constant term: a tilt offset in the measured angle (the FC's horizon or the camera mount a
+few degrees off) adds ``g offset / L`` to that axis' equation, and without it a 3° offset read
+a 1 m cable as 1.6 m. Samples with less swing
 than ``min_swing_rad`` are left out (noise only). Gaps longer than ``GAP_S`` restart the filters (the sums are
 kept) and the first ``SETTLE_WF / wf`` seconds after a restart are not used.
 
@@ -36,6 +39,8 @@ import itertools
 import math
 from dataclasses import dataclass, replace
 
+import numpy as np
+
 from loadcam.control.laws import G
 
 GAP_S = 0.3  # measurements further apart than this restart the filters
@@ -44,12 +49,22 @@ FILTER_RANGE = (3.5, 6.0)  # rad/s
 POSE_HISTORY_S = 1.5  # poses kept to find the vehicle's position at a capture time
 
 
+CLIMB_BASE_S = 0.25  # the vertical speed is taken over this (pose noise: ~0.01 m/s)
+PEAK_S = 2.0  # the swing's peak is held this long (about a period at 1 m)
+
+
 @dataclass(frozen=True)
 class IdParams:
     filter_rad_s: float = 0.0  # wf of the state-variable filter; 0 = the hint's frequency
     # clamped to FILTER_RANGE (a lower wf passes less vision noise into the derivatives)
     forget_s: float = 30.0  # exponential forgetting of the regression
     min_swing_rad: float = math.radians(1.0)  # below this swing amplitude: no information
+    # above this one the two planar pendulums are not the spherical one (their coupling
+    # grows with the amplitude squared): a 45° swing read 6.6 % long (docs/control.md)
+    max_swing_rad: float = math.radians(20.0)
+    # climbing or descending: the load's gravity is g minus the attachment point's vertical
+    # acceleration, and a take-off lifts it off the ground (a take-off read 1 m as 1.6 m)
+    max_climb_m_s: float = 0.2
     min_swing_s: float = 3.0  # swing seen at least this long before an estimate is given
     max_rel_sd: float = 0.03  # and the length's standard error below this fraction
 
@@ -104,16 +119,14 @@ class PendulumId:
     e: _Axis | None = None
     t_ns: int = 0  # capture time of the last measurement used
     settle_until_ns: int = 0
-    # normal equations of [L, cL] with forgetting: R = [[r00, r01], [r01, r11]], b, yy, w
-    r00: float = 0.0
-    r01: float = 0.0
-    r11: float = 0.0
-    b0: float = 0.0
-    b1: float = 0.0
+    # normal equations of [1/L, c, d_n, d_e] with forgetting: R (4 x 4, row-major), b, yy, w
+    r: tuple[float, ...] = (0.0,) * 16
+    b: tuple[float, ...] = (0.0,) * 4
     yy: float = 0.0
     weight: float = 0.0
     swing_s: float = 0.0  # time with the swing above min_swing_rad (used samples)
-    poses: tuple[tuple[int, float, float], ...] = ()  # (t_ns, n, e) of recent poses
+    peak_rad: float = 0.0  # the measured tilt's recent peak (held, decaying over PEAK_S)
+    poses: tuple[tuple[int, float, float, float], ...] = ()  # (t_ns, n, e, d), recent
 
 
 @dataclass(frozen=True)
@@ -126,7 +139,7 @@ class PendulumEstimate:
     ready: bool  # enough swing seen and the standard error small enough
 
 
-def push_pose(st: PendulumId, t_ns: int, n: float, e: float) -> PendulumId:
+def push_pose(st: PendulumId, t_ns: int, n: float, e: float, d: float = 0.0) -> PendulumId:
     """Record the vehicle's position at ``t_ns`` (the pose's own stamp when it has one)."""
     poses = st.poses
     if poses and t_ns <= poses[-1][0]:
@@ -135,21 +148,33 @@ def push_pose(st: PendulumId, t_ns: int, n: float, e: float) -> PendulumId:
     i = 0
     while i < len(poses) and poses[i][0] < cut:
         i += 1
-    return replace(st, poses=(*poses[i:], (t_ns, n, e)))
+    return replace(st, poses=(*poses[i:], (t_ns, n, e, d)))
 
 
-def _pose_at(poses: tuple[tuple[int, float, float], ...], t_ns: int) -> tuple[float, float] | None:
-    """The position at ``t_ns`` interpolated between the poses around it (None when it is
-    outside them by more than 50 ms)."""
+def _pose_at(
+    poses: tuple[tuple[int, float, float, float], ...], t_ns: int
+) -> tuple[float, float, float] | None:
+    """The position (n, e, d) at ``t_ns`` interpolated between the poses around it (None
+    when it is outside them by more than 50 ms)."""
     if not poses or t_ns < poses[0][0] - 50_000_000 or t_ns > poses[-1][0] + 50_000_000:
         return None
     if t_ns <= poses[0][0]:
-        return poses[0][1], poses[0][2]
-    for (t0, n0, e0), (t1, n1, e1) in itertools.pairwise(poses):
+        return poses[0][1], poses[0][2], poses[0][3]
+    for (t0, n0, e0, d0), (t1, n1, e1, d1) in itertools.pairwise(poses):
         if t0 <= t_ns <= t1:
             f = (t_ns - t0) / (t1 - t0) if t1 > t0 else 0.0
-            return n0 + f * (n1 - n0), e0 + f * (e1 - e0)
-    return poses[-1][1], poses[-1][2]
+            return n0 + f * (n1 - n0), e0 + f * (e1 - e0), d0 + f * (d1 - d0)
+    return poses[-1][1], poses[-1][2], poses[-1][3]
+
+
+def _climb_rate(poses: tuple[tuple[int, float, float, float], ...], t_ns: int) -> float:
+    """The vertical speed (m/s) over the ``CLIMB_BASE_S`` before ``t_ns`` (0 without poses
+    that far back)."""
+    now = _pose_at(poses, t_ns)
+    before = _pose_at(poses, t_ns - round(CLIMB_BASE_S * 1e9))
+    if now is None or before is None or poses[0][0] > t_ns - round(CLIMB_BASE_S * 1e9):
+        return 0.0
+    return (now[2] - before[2]) / CLIMB_BASE_S
 
 
 def _axis_start(x: float, angle: float) -> _Axis:
@@ -192,48 +217,57 @@ def update(
         )
     n = _axis_step(st.n, pos[0], angle_n, dt, wf)
     e = _axis_step(st.e, pos[1], angle_e, dt, wf)
-    st = replace(st, n=n, e=e, t_ns=t_capture_ns)
+    tilt = math.hypot(angle_n, angle_e)
+    peak = max(tilt, st.peak_rad * math.exp(-dt / PEAK_S))
+    st = replace(st, n=n, e=e, t_ns=t_capture_ns, peak_rad=peak)
     if t_capture_ns < st.settle_until_ns:
         return st
     lam = math.exp(-dt / p.forget_s)
-    r00, r01, r11 = lam * st.r00, lam * st.r01, lam * st.r11
-    b0, b1, yy, weight = lam * st.b0, lam * st.b1, lam * st.yy, lam * st.weight
+    r = [lam * v for v in st.r]
+    b = [lam * v for v in st.b]
+    yy, weight = lam * st.yy, lam * st.weight
     amp = 0.0
     for ax in (n, e):
         amp = max(amp, math.hypot(ax.s.y0, ax.s.y1 / w_hint))
     if amp < p.min_swing_rad:  # noise only: it would bias the fit, and tells nothing
         return st
-    for ax in (n, e):
+    if peak > p.max_swing_rad:
+        return st
+    if abs(_climb_rate(st.poses, t_capture_ns)) > p.max_climb_m_s:
+        return st
+    for i, ax in enumerate((n, e)):
         # the noisy second derivative is the regressand (its noise does not bias the fit);
-        # the regressors are the low-passed tilt plus the vehicle's acceleration, and the rate
+        # the regressors are the low-passed tilt plus the vehicle's acceleration, the rate,
+        # and the axis' own constant (a tilt offset in the measured angle)
         y = ax.s.y2
-        f0 = -(ax.x.y2 + G * ax.t.y0)
-        f1 = -ax.s.y1
-        r00 += f0 * f0
-        r01 += f0 * f1
-        r11 += f1 * f1
-        b0 += f0 * y
-        b1 += f1 * y
+        row = (-(ax.x.y2 + G * ax.t.y0), -ax.s.y1, float(i == 0), float(i == 1))
+        for j in range(4):
+            b[j] += row[j] * y
+            for k in range(4):
+                r[4 * j + k] += row[j] * row[k]
         yy += y * y
         weight += 1.0
-    return replace(
-        st, r00=r00, r01=r01, r11=r11, b0=b0, b1=b1, yy=yy, weight=weight, swing_s=st.swing_s + dt
-    )
+    return replace(st, r=tuple(r), b=tuple(b), yy=yy, weight=weight, swing_s=st.swing_s + dt)
 
 
 def estimate(st: PendulumId, p: IdParams) -> PendulumEstimate | None:
     """The length and damping from the sums, or None before any information."""
-    det = st.r00 * st.r11 - st.r01 * st.r01
-    if st.weight < 10 or det <= 1e-12 * max(st.r00 * st.r11, 1e-300):
+    if st.weight < 10:
         return None
-    inv_l = (st.r11 * st.b0 - st.r01 * st.b1) / det
-    c = (st.r00 * st.b1 - st.r01 * st.b0) / det
+    r = np.array(st.r).reshape(4, 4)
+    scale = np.sqrt(np.maximum(np.diag(r), 1e-300))
+    rn = r / np.outer(scale, scale)  # equilibrated: the columns' units differ a lot
+    if np.linalg.cond(rn) > 1e10:
+        return None
+    cov = np.linalg.inv(rn) / np.outer(scale, scale)  # R^-1
+    theta = cov @ np.array(st.b)
+    inv_l, c = float(theta[0]), float(theta[1])
     if not inv_l > 0 or not math.isfinite(inv_l):
         return None
     length = 1.0 / inv_l
-    resid = max(st.yy - (inv_l * st.b0 + c * st.b1), 0.0)
-    sigma2 = resid / max(st.weight - 2.0, 1.0)
-    sd = math.sqrt(sigma2 * st.r11 / det) * length * length  # d(1/L) -> dL
+    resid = max(st.yy - float(theta @ np.array(st.b)), 0.0)
+    sigma2 = resid / max(st.weight - 4.0, 1.0)
+    sd = math.sqrt(sigma2 * max(float(cov[0, 0]), 0.0)) * length * length  # d(1/L) -> dL
     omega = math.sqrt(G / length)
     zeta = c / (2.0 * omega)
     ready = st.swing_s >= p.min_swing_s and sd <= p.max_rel_sd * length

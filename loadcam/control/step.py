@@ -309,7 +309,7 @@ def controller_step(
             t_pose = inp.pose.t_ns if inp.pose.t_ns is not None else inp.pose.rx_ns
             w.st = _with(
                 w.st,
-                ident=pendulum.push_pose(w.st.ident, t_pose, inp.pose.pos[0], inp.pose.pos[1]),
+                ident=pendulum.push_pose(w.st.ident, t_pose, *inp.pose.pos),
             )
         else:
             w.rejects.append("pose_jump")

@@ -97,6 +97,8 @@ control:
   fc_attitude_omega_rad_s: 0.0  # [0.0..200.0] accel law: the FC's angle-mode response the swing gains are placed on (natural frequency); 0 = an ideal attitude loop (the closed form, control.md)
   fc_attitude_damping: 0.25  # [0.05..3.0] accel law: damping ratio of that angle-mode response
   fc_attitude_delay_s: 0.0  # [0.0..0.3] accel law: delay of that response (RC link + FC)
+  attitude_mismatch_m_s2: 1.5  # [0.0..20.0] flag attitude_mismatch and hold the swing term off while the vehicle's acceleration (pose) and the one the FC's attitude gives differ by more than this (low-passed 0.5 s; 1.5 = a horizon ~8 deg off); 0 = no check
+  attitude_mismatch_s: 1.0  # [0.0..30.0] ... for longer than this
   swing_reference: "absolute"  # [absolute | equilibrium] damp the whole swing angle, or the swing about the lean the path's acceleration needs (trajectories)
   swing_shaper: "zvd"  # [none | zv | zvd] input shaping of setpoint steps and trajectories in the swing-free modes
   adapt_cable: false  # the swing gains follow the cable length identified in flight

@@ -345,6 +345,15 @@ class ControlConfig:
     fc_attitude_delay_s: float = key(
         0.0, lo=0.0, hi=0.3, doc="accel law: delay of that response (RC link + FC)"
     )
+    attitude_mismatch_m_s2: float = key(
+        1.5,
+        lo=0.0,
+        hi=20.0,
+        doc="flag attitude_mismatch and hold the swing term off while the vehicle's "
+        "acceleration (pose) and the one the FC's attitude gives differ by more than this "
+        "(low-passed 0.5 s; 1.5 = a horizon ~8 deg off); 0 = no check",
+    )
+    attitude_mismatch_s: float = key(1.0, lo=0.0, hi=30.0, doc="... for longer than this")
     swing_reference: str = key(
         "absolute",
         choices=("absolute", "equilibrium"),

@@ -764,3 +764,44 @@ def test_vertical_ramp():
     assert vertical_ramp(0.0, -0.08, 1.0, 0.5, 0.01)[1] == pytest.approx(-0.4)
     assert vertical_ramp(0.0, -0.00005, 1.0, 0.5, 0.01) == (-0.00005, None)
     assert vertical_ramp(0.0, -5.0, 0.0, 0.0, 0.01) == (-5.0, None)  # unlimited
+
+
+def _fly_accelerating(h, accel_e, att, seconds, load=None):
+    """Steps with a pose that accelerates east at ``accel_e`` while the FC reports ``att``
+    (the motion carries on from the last call)."""
+    vel, east = getattr(h, "vel_e", 0.0), getattr(h, "east", HERE[1])
+    for _ in range(round(seconds * 100)):
+        h.t += 10_000_000
+        vel += accel_e * 0.01
+        east += vel * 0.01
+        h.vel_e, h.east = vel, east
+        p = inp.PoseSample((HERE[0], east, HERE[2]), (0.0, vel, 0.0), 0.0, h.t)
+        ld = load(h.t) if callable(load) else load
+        h.st, h.out = controller_step(h.st, Inputs(p, ld, att, None, (), True), h.cfg, h.t)
+    return h.out
+
+
+def test_an_fc_attitude_that_does_not_explain_the_motion_is_flagged_and_holds_the_swing_off():
+    """The FC says level while the vehicle accelerates 2 m/s² east (its horizon 12° off):
+    after attitude_mismatch_s the flag is up and the swing term is off; a tilt that does
+    explain the acceleration is never flagged."""
+    h = Harness()
+    h.arm()
+    h.step(commands=[inp.ModeRequest("swing_free_loiter")])
+    out = _fly_accelerating(h, 0.0, Attitude(), 2.0, load=load_at(0.05))
+    assert "attitude_mismatch" not in out.flags and "swing_off" not in out.flags
+    out = _fly_accelerating(h, 2.0, Attitude(), 0.9, load=load_at(0.05))
+    assert "attitude_mismatch" not in out.flags  # not yet: it must last 1 s
+    out = _fly_accelerating(h, 2.0, Attitude(), 1.0, load=load_at(0.05))
+    assert {"attitude_mismatch", "swing_off"} <= set(out.flags)
+    assert h.st.damp.engage == 0.0  # the accel law's term faded out
+    h2 = Harness()
+    h2.arm()
+    mu = h2.cfg.swing.mass_ratio
+    roll = math.atan(2.0 / ((1 + mu) * 9.80665))  # right wing down: accelerates east
+    out = _fly_accelerating(h2, 2.0, Attitude(roll=roll), 3.0)
+    assert "attitude_mismatch" not in out.flags
+    h3 = Harness(attitude_mismatch_m_s2=0.0)  # off
+    h3.arm()
+    out = _fly_accelerating(h3, 2.0, Attitude(), 3.0)
+    assert "attitude_mismatch" not in out.flags

@@ -185,6 +185,7 @@ class ControlLoop:
         self.last_error = ""
         self.last_event = ""
         self._cable_warned = False  # the cable_mismatch warning is said once per episode
+        self._attitude_warned = False  # and the attitude_mismatch one
         self.stopping = False
         self.state: ControllerState = initial_state(self.step_cfg)
         self.attitude: Attitude | None = None
@@ -461,6 +462,15 @@ class ControlLoop:
                 )
             )
         self._cable_warned = mismatch
+        wrong = "attitude_mismatch" in out.flags
+        if wrong and not self._attitude_warned:
+            chk = self.state.att_check
+            self.say(
+                f"warning: the FC's attitude does not explain the vehicle's acceleration "
+                f"({chk.residual:.1f} m/s^2 apart for {chk.over_s:.1f} s: its horizon is off, "
+                "or it does not follow): swing term held off, position hold goes on"
+            )
+        self._attitude_warned = wrong
         self.send(self.rc_command(out, dt), now)
         self.loops += 1
         self._fps_n += 1

@@ -1,11 +1,13 @@
 """Safety checks of the controller, pure functions: pose jumps, pilot stick override, the
-failsafe command. The limits on angle, slew and throttle live in the laws
-(:mod:`loadcam.control.laws`) and the RC edge never leaves 1000..2000 µs."""
+failsafe command, and whether the FC's attitude explains the vehicle's motion. The limits
+on angle, slew and throttle live in the laws (:mod:`loadcam.control.laws`) and the RC edge
+never leaves 1000..2000 µs."""
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 from loadcam.control.inputs import PilotInput, PoseSample
 from loadcam.control.laws import AttitudeCommand, Sticks
@@ -61,3 +63,44 @@ def failsafe_command(
     it (a slow descent); the laws' slew limits soften the change."""
     throttle = hover_us if elapsed_s < hold_s else hover_us - descent_us
     return AttitudeCommand(0.0, 0.0, 0.0, throttle)
+
+
+# --------------------------------------------------------------------------- attitude check
+
+
+@dataclass(frozen=True)
+class AttitudeCheck:
+    """Does the FC's attitude explain how the vehicle accelerates? Low-passed over ``tau``:
+    the pose's velocity (its rate is the low-passed acceleration) and the acceleration the
+    reported tilt gives (``(1 + mu) g tan tilt`` plus the cable's pull ``mu g sin swing``).
+    ``over_s``: how long the difference has been above the bound."""
+
+    v_n: float | None = None
+    v_e: float = 0.0
+    p_n: float = 0.0
+    p_e: float = 0.0
+    residual: float = 0.0  # m/s^2, the last difference's magnitude
+    over_s: float = 0.0
+
+
+def attitude_check(
+    st: AttitudeCheck,
+    vel_ne: tuple[float, float],
+    predicted_ne: tuple[float, float],
+    tau_s: float,
+    bound_m_s2: float,
+    dt: float,
+) -> AttitudeCheck:
+    """One step of the check (:class:`AttitudeCheck`). A wrong horizon in the FC (its
+    estimate off: angle mode then holds the wrong attitude) or an FC that does not follow
+    its commands shows as a lasting difference; wind and drag as a small one."""
+    if st.v_n is None:
+        return AttitudeCheck(vel_ne[0], vel_ne[1], predicted_ne[0], predicted_ne[1])
+    k = dt / (tau_s + dt)
+    a_n, a_e = (vel_ne[0] - st.v_n) / tau_s, (vel_ne[1] - st.v_e) / tau_s
+    v_n, v_e = st.v_n + k * (vel_ne[0] - st.v_n), st.v_e + k * (vel_ne[1] - st.v_e)
+    p_n = st.p_n + k * (predicted_ne[0] - st.p_n)
+    p_e = st.p_e + k * (predicted_ne[1] - st.p_e)
+    residual = math.hypot(a_n - p_n, a_e - p_e)
+    over = st.over_s + dt if residual > bound_m_s2 else 0.0
+    return AttitudeCheck(v_n, v_e, p_n, p_e, residual, over)

@@ -176,6 +176,7 @@ class ControllerState:
     armed_ns: int = 0  # when the last arm command was taken
     ref_d: float | None = None  # the ramped height reference (NED d)
     estimator: fallback.EstimatorState = field(default_factory=fallback.EstimatorState)
+    att_check: safety.AttitudeCheck = field(default_factory=safety.AttitudeCheck)
 
 
 @dataclass(frozen=True)
@@ -361,6 +362,7 @@ def controller_step(
     if est is not None and est.bridged:
         w.flags.add("swing_bridged")
     est, choice = _swing_source(w, est, inp, m, dt)
+    mismatch = _attitude_check(w, m, est, pose_ok, inp.attitude is not None, dt)
 
     # -- pilot input
     pilot = inp.pilot
@@ -508,6 +510,9 @@ def controller_step(
                 acc=(target.acc[0], target.acc[1], 0.0),
             )
         st2 = _with(st2, ref_d=ref_d)
+        if damp and mismatch:  # the filter's input is the FC's attitude: not to be trusted
+            damp = False
+            w.flags.add("swing_off")
         if damp and est is None:
             w.flags.add("swing_off")
         if sp.law == "accel":
@@ -567,6 +572,42 @@ def controller_step(
         cable_length_m=sp.cable_length_m,
     )
     return st2, out
+
+
+ATT_CHECK_TAU_S = 0.5  # the attitude check's low-pass
+
+
+def _attitude_check(
+    w: _Step,
+    m: Measured,
+    est: swing.SwingEstimate | None,
+    pose_ok: bool,
+    have_attitude: bool,
+    dt: float,
+) -> bool:
+    """Update the check that the FC's attitude explains the vehicle's acceleration
+    (:func:`loadcam.control.safety.attitude_check`); True (flag ``attitude_mismatch``) while
+    it has failed for ``attitude_mismatch_s``. Only armed, with a fresh pose velocity."""
+    c = w.cfg.control
+    st = w.st
+    if c.attitude_mismatch_m_s2 <= 0 or not (st.armed and pose_ok and have_attitude):
+        if st.att_check.v_n is not None:
+            w.st = _with(st, att_check=safety.AttitudeCheck())
+        return False
+    if m.vel is None:
+        return False
+    mu = w.cfg.swing.mass_ratio
+    a_n, a_e = laws.accel_from_tilt(m.roll, m.pitch, m.yaw)
+    s_n, s_e = (math.sin(est.angle_n), math.sin(est.angle_e)) if est is not None else (0.0, 0.0)
+    predicted = ((1 + mu) * a_n + mu * laws.G * s_n, (1 + mu) * a_e + mu * laws.G * s_e)
+    chk = safety.attitude_check(
+        st.att_check, (m.vel[0], m.vel[1]), predicted, ATT_CHECK_TAU_S, c.attitude_mismatch_m_s2, dt
+    )
+    w.st = _with(st, att_check=chk)
+    if chk.over_s >= c.attitude_mismatch_s and chk.over_s > 0:
+        w.flags.add("attitude_mismatch")
+        return True
+    return False
 
 
 def _swing_source(

@@ -12,7 +12,7 @@ import pytest
 
 from loadcam.config import Config
 from loadcam.detect import Hint, detect
-from loadcam.geometry import camera_from_config, load_from_swing, pixel_from_load
+from loadcam.geometry import Rig, camera_from_config, load_from_swing, pixel_from_load
 from loadcam.render import GroundPatch, Scene, render
 from loadcam.track.pipeline import Tracker
 from loadcam.types import Attitude, Frame
@@ -32,7 +32,7 @@ def at_pixel(u: float, v: float) -> tuple[float, float, float]:
     swing_about_north, swing_about_east = math.atan(x), math.atan(-y)
     for _ in range(20):  # refine with the exact projection (camera 5 cm above the attachment)
         load = load_from_swing((swing_about_north, swing_about_east), CFG.load.cable_length_m)
-        p = pixel_from_load(load, CAM, CFG, Attitude(), None)
+        p = pixel_from_load(load, Rig.from_config(CFG, CAM), Attitude(), None)
         assert p is not None
         swing_about_north += (u - p[0]) / F * 0.9
         swing_about_east -= (v - p[1]) / F * 0.9
@@ -133,7 +133,9 @@ def test_the_coarse_pass_finds_what_the_full_frame_search_finds() -> None:
     for i in range(30):
         cfg, sc = bench_scene(rng, i)
         image, _ = render(sc, cfg)
-        hint = Hint(None, expected_radius_px(CAM, cfg, sc.attitude, sc.gimbal_rad, None))
+        hint = Hint(
+            None, expected_radius_px(Rig.from_config(cfg, CAM), sc.attitude, sc.gimbal_rad, None)
+        )
         for params in (
             cfg.detect,
             RED_CFG.detect,

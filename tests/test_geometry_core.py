@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 from loadcam.config import Config, ConfigError, replace_section
 from loadcam.geometry import (
     CameraModel,
+    Rig,
     body_from_camera,
     camera_from_config,
     expected_radius_px,
@@ -186,28 +187,36 @@ def test_image_layout_level_camera() -> None:
     # level camera, nose north: north is the image top, east the image right
     cfg = Config()
     cam = camera_from_config(cfg.camera)
-    u, v = pixel_from_load((0.3, 0.0, 0.95), cam, cfg, Attitude()) or (0, 0)
+    u, v = pixel_from_load((0.3, 0.0, 0.95), Rig.from_config(cfg, cam), Attitude()) or (0, 0)
     assert v < 239.5 - 50 and abs(u - 319.5) < 1e-9
-    u, v = pixel_from_load((0.0, 0.3, 0.95), cam, cfg, Attitude()) or (0, 0)
+    u, v = pixel_from_load((0.0, 0.3, 0.95), Rig.from_config(cfg, cam), Attitude()) or (0, 0)
     assert u > 319.5 + 50 and abs(v - 239.5) < 1e-9
     # vehicle yawed to face east: east is now the image top
-    u, v = pixel_from_load((0.0, 0.3, 0.95), cam, cfg, Attitude(yaw=math.pi / 2)) or (0, 0)
+    u, v = pixel_from_load(
+        (0.0, 0.3, 0.95), Rig.from_config(cfg, cam), Attitude(yaw=math.pi / 2)
+    ) or (0, 0)
     assert v < 239.5 - 50 and abs(u - 319.5) < 1e-6
     # level gimbal: roll and pitch do not move the image of a load straight below
     # (only the camera's small offset from the attachment point, 5 cm above it, matters)
     att = Attitude(roll=0.3, pitch=-0.2)
-    a = pixel_from_load((0.0, 0.0, 1.0), cam, cfg, att)
+    a = pixel_from_load((0.0, 0.0, 1.0), Rig.from_config(cfg, cam), att)
     rel_n, rel_e, rel_d = np.array([0.0, 0.0, 1.0]) - ned_from_body(att) @ [0.0, 0.0, -0.05]
     assert a is not None
     assert a[0] == pytest.approx(319.5 + 554.26 * rel_e / rel_d, abs=1e-9)
     assert a[1] == pytest.approx(239.5 - 554.26 * rel_n / rel_d, abs=1e-9)
     # fixed camera, nose up: a load straight below appears towards the image bottom (aft)
     fixed = replace_section(cfg, "mount", {"gimbal": "fixed"})
-    u, v = pixel_from_load((0.0, 0.0, 1.0), cam, fixed, Attitude(pitch=0.2)) or (0, 0)
+    u, v = pixel_from_load((0.0, 0.0, 1.0), Rig.from_config(fixed, cam), Attitude(pitch=0.2)) or (
+        0,
+        0,
+    )
     assert v > 239.5 + 50
     # fixed camera, right side down: the camera looks down-left, so a load straight below
     # appears on the image right (body +y)
-    u, v = pixel_from_load((0.0, 0.0, 1.0), cam, fixed, Attitude(roll=0.2)) or (0, 0)
+    u, v = pixel_from_load((0.0, 0.0, 1.0), Rig.from_config(fixed, cam), Attitude(roll=0.2)) or (
+        0,
+        0,
+    )
     assert u > 319.5 + 50
 
 
@@ -217,7 +226,7 @@ def test_rotation_about_axis() -> None:
     # camera turned +90 deg about its axis: its x is now the body's aft direction
     bc = body_from_camera(cfg.mount, cfg.camera, None)
     np.testing.assert_allclose(bc @ [1, 0, 0], [-1, 0, 0], atol=1e-15)
-    u, _ = pixel_from_load((0.3, 0.0, 0.95), cam, cfg, Attitude()) or (0, 0)
+    u, _ = pixel_from_load((0.3, 0.0, 0.95), Rig.from_config(cfg, cam), Attitude()) or (0, 0)
     assert u < 319.5 - 50  # north (nose) is now on the image left
 
 
@@ -259,12 +268,12 @@ def test_load_round_trip(
         length * math.sin(swing) * math.sin(swing_az),
         length * math.cos(swing),
     )
-    px = pixel_from_load(load, cam, cfg, att, g)
+    px = pixel_from_load(load, Rig.from_config(cfg, cam), att, g)
     if px is None or not cam.in_image(*px):
-        est = load_from_pixel(px or (-1e3, -1e3), cam, cfg, att, g)
+        est = load_from_pixel(px or (-1e3, -1e3), Rig.from_config(cfg, cam), att, g)
         assert not est.valid and est.reason
         return
-    est = load_from_pixel(px, cam, cfg, att, g)
+    est = load_from_pixel(px, Rig.from_config(cfg, cam), att, g)
     assert est.valid, est.reason
     assert est.load_ned_m is not None and est.swing_rad is not None
     np.testing.assert_allclose(est.load_ned_m, load, atol=1e-7)
@@ -281,7 +290,7 @@ def test_load_round_trip(
 )
 def test_bad_pixels_are_invalid_with_reason(pixel: tuple[float, float], reason: str) -> None:
     cfg = Config()
-    est = load_from_pixel(pixel, camera_from_config(cfg.camera), cfg, Attitude())
+    est = load_from_pixel(pixel, Rig.from_config(cfg, camera_from_config(cfg.camera)), Attitude())
     assert not est.valid and reason in est.reason
     assert est.load_ned_m is None and est.swing_rad is None
 
@@ -290,11 +299,13 @@ def test_ray_missing_the_sphere_is_invalid_with_reason() -> None:
     # the camera 1.5 m from the attachment point (outside the 1 m sphere) looking away
     cfg = replace_section(Config(), "mount", {"camera_from_attachment_m": [0.0, 1.5, -0.2]})
     cam = camera_from_config(cfg.camera)
-    est = load_from_pixel((639.0, 239.5), cam, cfg, Attitude())
+    est = load_from_pixel((639.0, 239.5), Rig.from_config(cfg, cam), Attitude())
     assert not est.valid and "misses" in est.reason
     # a fixed camera rolled 80 deg sees above the horizon on one side of the image
     fixed = replace_section(Config(), "mount", {"gimbal": "fixed"})
-    est = load_from_pixel((0.0, 239.5), cam, fixed, Attitude(roll=math.radians(80)))
+    est = load_from_pixel(
+        (0.0, 239.5), Rig.from_config(fixed, cam), Attitude(roll=math.radians(80))
+    )
     assert not est.valid and "above the attachment point" in est.reason
 
 
@@ -317,10 +328,12 @@ def test_swing_round_trip_and_expected_radius() -> None:
     cam = camera_from_config(cfg.camera)
     # straight below at 1.05 m from the camera: f * r / sqrt(D^2 - r^2)
     expect = 554.26 * 0.05 / math.sqrt(1.05**2 - 0.05**2)
-    assert expected_radius_px(cam, cfg, Attitude()) == pytest.approx(expect, rel=1e-3)
+    assert expected_radius_px(Rig.from_config(cfg, cam), Attitude()) == pytest.approx(
+        expect, rel=1e-3
+    )
     # farther away (longer cable) looks smaller
     long = replace_section(cfg, "load", {"cable_length_m": 2.0})
-    assert expected_radius_px(cam, long, Attitude()) < 0.6 * expect
+    assert expected_radius_px(Rig.from_config(long, cam), Attitude()) < 0.6 * expect
 
 
 def test_thesis_estimate_is_eq_7_33() -> None:
@@ -331,8 +344,8 @@ def test_thesis_estimate_is_eq_7_33() -> None:
     cam = camera_from_config(cfg.camera)
     att = Attitude(0.1, -0.2, 0.9)
     for px in [(319.5, 239.5), (500.0, 100.0), (30.0, 400.0)]:
-        thesis = np.array(thesis_load_from_pixel(px, cfg, att))
-        est = load_from_pixel(px, cam, cfg, att)
+        thesis = np.array(thesis_load_from_pixel(px, Rig.from_config(cfg), att))
+        est = load_from_pixel(px, Rig.from_config(cfg, cam), att)
         assert est.valid and est.load_ned_m is not None
         ours = np.array(est.load_ned_m)
         np.testing.assert_allclose(thesis / np.linalg.norm(thesis), ours / 1.0, atol=1e-12)
@@ -344,9 +357,11 @@ def test_thesis_estimate_is_eq_7_33() -> None:
         assert np.linalg.norm(thesis) == pytest.approx(norm)
     # centre pixel: straight down; a pixel right of centre: east when facing north
     np.testing.assert_allclose(
-        thesis_load_from_pixel((319.5, 239.5), cfg, Attitude()), [0, 0, 1], atol=1e-15
+        thesis_load_from_pixel((319.5, 239.5), Rig.from_config(cfg), Attitude()),
+        [0, 0, 1],
+        atol=1e-15,
     )
-    assert thesis_load_from_pixel((400.0, 239.5), cfg, Attitude())[1] > 0
+    assert thesis_load_from_pixel((400.0, 239.5), Rig.from_config(cfg), Attitude())[1] > 0
 
 
 @settings(max_examples=60, deadline=None)

@@ -8,7 +8,13 @@ import numpy as np
 import pytest
 
 from loadcam.config import Config, MountConfig, ServoGimbalConfig, replace_section
-from loadcam.geometry import camera_from_config, load_from_pixel, ned_from_camera, pixel_from_load
+from loadcam.geometry import (
+    Rig,
+    camera_from_config,
+    load_from_pixel,
+    ned_from_camera,
+    pixel_from_load,
+)
 from loadcam.gimbal import GimbalState, gimbal_for_mode, pwm_us, servo_limits_rad, step
 from loadcam.types import Attitude
 
@@ -45,7 +51,7 @@ def test_servo_steady_state_and_limits(
     state = GimbalState()
     out = None
     for _ in range(200):  # 2 s at 100 Hz, tau 0.06 s: settled
-        state, out = step(state, att, Config(), 0.01)
+        state, out = step(state, att, Config().mount.servo, 0.01)
     assert out is not None
     np.testing.assert_allclose(np.degrees(out.gimbal_rad), expect_deg, atol=1e-6)
     # residual tilt = achieved - needed: zero inside the travel, the excess outside it
@@ -53,7 +59,9 @@ def test_servo_steady_state_and_limits(
     np.testing.assert_allclose(
         out.residual_rad, (out.gimbal_rad[0] - need[0], out.gimbal_rad[1] - need[1]), atol=1e-15
     )
-    assert gimbal_for_mode("servo", att, None, Config()) == pytest.approx(out.gimbal_rad, abs=1e-6)
+    assert gimbal_for_mode("servo", att, None, Config().mount.servo) == pytest.approx(
+        out.gimbal_rad, abs=1e-6
+    )
 
 
 def test_first_order_lag() -> None:
@@ -84,13 +92,13 @@ def test_pwm_mapping_and_clamp() -> None:
     _, out = step(GimbalState(), Attitude(roll=-0.5), cfg, 10.0)
     assert out.servo_us[0] == 2000 and out.gimbal_rad[0] == pytest.approx(0.25)
     # PWM follows the command (reversed roll): roll right -> servo below 1500
-    _, out = step(GimbalState(), Attitude(roll=0.1, pitch=-0.1), MountConfig(), 0.0)
+    _, out = step(GimbalState(), Attitude(roll=0.1, pitch=-0.1), MountConfig().servo, 0.0)
     assert out.servo_us[0] < 1500 < out.servo_us[1]
 
 
 def test_bad_dt() -> None:
     with pytest.raises(ValueError, match="dt"):
-        step(GimbalState(), Attitude(), Config(), -0.1)
+        step(GimbalState(), Attitude(), ServoGimbalConfig(), -0.1)
 
 
 def test_geometry_uses_the_residual_tilt() -> None:
@@ -99,13 +107,15 @@ def test_geometry_uses_the_residual_tilt() -> None:
     cfg = replace_section(Config(), "mount", {"gimbal": "servo"})
     cam = camera_from_config(cfg.camera)
     att = Attitude(roll=math.radians(45))
-    achieved = gimbal_for_mode("servo", att, None, cfg)
+    achieved = gimbal_for_mode("servo", att, None, cfg.mount.servo)
     assert achieved[0] == pytest.approx(-math.radians(35))
     load = (0.1, 0.2, math.sqrt(1 - 0.05))
-    px = pixel_from_load(load, cam, cfg, att, achieved)
+    px = pixel_from_load(load, Rig.from_config(cfg, cam), att, achieved)
     assert px is not None
-    good = load_from_pixel(px, cam, cfg, att, achieved)
+    good = load_from_pixel(px, Rig.from_config(cfg, cam), att, achieved)
     assert good.valid and np.allclose(good.load_ned_m or (), load, atol=1e-9)
-    assert load_from_pixel(px, cam, cfg, att).load_ned_m == good.load_ned_m  # mode default
-    ideal = load_from_pixel(px, cam, cfg, att, gimbal_for_mode("level", att))
+    assert (
+        load_from_pixel(px, Rig.from_config(cfg, cam), att).load_ned_m == good.load_ned_m
+    )  # mode default
+    ideal = load_from_pixel(px, Rig.from_config(cfg, cam), att, gimbal_for_mode("level", att))
     assert ideal.valid and not np.allclose(ideal.load_ned_m or (), load, atol=1e-2)

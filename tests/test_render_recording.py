@@ -14,7 +14,7 @@ import pytest
 
 from loadcam.cli import main
 from loadcam.config import load_config
-from loadcam.geometry import camera_from_config, pixel_from_load
+from loadcam.geometry import Rig, camera_from_config, pixel_from_load
 from loadcam.render.pendulum import G, SphericalPendulum
 from loadcam.types import Attitude
 
@@ -78,7 +78,7 @@ def test_render_writes_a_recording(
         truth = m["truth"]
         assert set(truth) >= {"pixel", "load_ned_m", "visible", "visible_fraction", "swing_rad"}
         assert math.hypot(*truth["load_ned_m"]) == pytest.approx(cfg.load.cable_length_m)
-        px = pixel_from_load(truth["load_ned_m"], cam, cfg, att, m["gimbal_rad"])
+        px = pixel_from_load(truth["load_ned_m"], Rig.from_config(cfg, cam), att, m["gimbal_rad"])
         if px is None:
             assert truth["pixel"] is None
         else:

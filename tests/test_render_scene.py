@@ -10,6 +10,7 @@ import pytest
 
 from loadcam.config import Config, replace_section
 from loadcam.geometry import (
+    Rig,
     camera_from_config,
     load_from_pixel,
     load_in_camera,
@@ -41,7 +42,7 @@ def _centroid(mask: np.ndarray) -> tuple[float, float]:
 def _silhouette_centroid(cfg: Config, scene: Scene) -> tuple[float, float]:
     """Centroid of the load's projected outline, computed from the geometry alone."""
     cam = camera_from_config(cfg.camera)
-    c = load_in_camera(scene.load_ned_m, cfg, scene.attitude, scene.gimbal_rad)
+    c = load_in_camera(scene.load_ned_m, Rig.from_config(cfg), scene.attitude, scene.gimbal_rad)
     rays = silhouette_rays(c, 0.5 * cfg.load.diameter_m, 360)
     assert rays is not None
     uv, ok = cam.pixel_from_ray(np.array(rays))
@@ -77,7 +78,7 @@ def test_rendered_load_is_where_the_geometry_projects_it(
     img, truth = render(scene, cfg)
     assert img.shape == (480, 640, 3) and img.dtype == np.uint8
     cam = camera_from_config(cfg.camera)
-    px = pixel_from_load(load, cam, cfg, att)
+    px = pixel_from_load(load, Rig.from_config(cfg, cam), att)
     assert px is not None and truth["pixel"] == pytest.approx(list(px), abs=1e-9)
     assert truth["visible"] and truth["visible_fraction"] == pytest.approx(1.0, abs=0.01)
     # the dark blob in the image is the projected silhouette (to a tenth of a pixel)
@@ -86,7 +87,7 @@ def test_rendered_load_is_where_the_geometry_projects_it(
     su, sv = _silhouette_centroid(cfg, scene)
     assert math.hypot(cu - su, cv - sv) < 0.1
     # and the geometry recovers the load from the truth pixel
-    est = load_from_pixel(truth["pixel"], cam, cfg, att)
+    est = load_from_pixel(truth["pixel"], Rig.from_config(cfg, cam), att)
     assert est.valid and np.allclose(est.load_ned_m or (), load, atol=1e-6)
 
 
@@ -173,7 +174,7 @@ def test_ground_patches_are_drawn_where_projected(shape: str) -> None:
     img, _ = render(scene, cfg)
     cam = camera_from_config(cfg.camera)
     # the ground point under the patch centre (depth 1.8 m below the attachment point)
-    px = pixel_from_load((0.6, -0.4, 1.8), cam, cfg, Attitude())
+    px = pixel_from_load((0.6, -0.4, 1.8), Rig.from_config(cfg, cam), Attitude())
     assert px is not None
     assert _dark(img)[round(px[1]), round(px[0])]
 

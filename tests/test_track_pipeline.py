@@ -15,6 +15,7 @@ import pytest
 from loadcam.bus.topics import TOPICS, decode, encode
 from loadcam.config import Config
 from loadcam.geometry import (
+    Rig,
     camera_from_config,
     load_from_swing,
     load_in_camera,
@@ -46,7 +47,9 @@ def draw(
     if load is None:
         return img
     cam = camera_from_config(cfg.camera)
-    rays = silhouette_rays(load_in_camera(load, cfg, att, gimbal), 0.5 * cfg.load.diameter_m, 720)
+    rays = silhouette_rays(
+        load_in_camera(load, Rig.from_config(cfg), att, gimbal), 0.5 * cfg.load.diameter_m, 720
+    )
     assert rays is not None
     pts = np.array([cam.pixel_from_ray1(*r)[:2] for r in rays])
     cv2.fillPoly(img, [np.round(pts * 256).astype(np.int32)], (15, 15, 15), cv2.LINE_AA, shift=8)
@@ -61,7 +64,7 @@ def in_view_cases(cfg: Config, n: int, seed: int = 0) -> list[tuple[tuple[float,
         sw = tuple(rng.uniform(-0.6, 0.6, 2))
         att = Attitude(*rng.uniform(-0.4, 0.4, 2), rng.uniform(-3.0, 3.0))
         px = pixel_from_load(
-            load_from_swing(sw, cfg.load.cable_length_m), cam, cfg, att, (0.0, 0.0)
+            load_from_swing(sw, cfg.load.cable_length_m), Rig.from_config(cfg, cam), att, (0.0, 0.0)
         )
         if px is not None and 40 < px[0] < 600 and 40 < px[1] < 440:
             out.append((sw, att))
@@ -79,7 +82,7 @@ def swing_errors_deg(cfg: Config, cases) -> tuple[list[float], list[float]]:
             Frame(draw(cfg, load, att), i, i * FPS_NS, attitude=att, gimbal_rad=(0.0, 0.0))
         )
         assert msg.valid, msg.reason
-        truth = pixel_from_load(load, cam, cfg, att, (0.0, 0.0))
+        truth = pixel_from_load(load, Rig.from_config(cfg, cam), att, (0.0, 0.0))
         assert truth is not None
         px_err.append(math.hypot(msg.pixel[0] - truth[0], msg.pixel[1] - truth[1]))
         sw_err.append(math.degrees(max(abs(a - b) for a, b in zip(msg.swing_rad, sw))))

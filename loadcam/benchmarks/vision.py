@@ -23,7 +23,7 @@ import numpy as np
 
 from loadcam.config import Config
 from loadcam.detect import Hint, detect, detect_baseline
-from loadcam.geometry import camera_from_config, expected_radius_px, load_from_pixel
+from loadcam.geometry import Rig, camera_from_config, expected_radius_px, load_from_pixel
 from loadcam.render import random_scene, render
 from loadcam.track.pipeline import Tracker
 from loadcam.types import Frame
@@ -61,7 +61,7 @@ def _time(fn: Callable[..., object], *args: Any) -> float:
 
 def bench_size(width: int, height: int, quick: bool) -> dict[str, Any]:
     cfg = config_for(width, height)
-    camera = camera_from_config(cfg.camera)
+    rig = Rig.from_config(cfg, camera_from_config(cfg.camera))
     frames = _frames(cfg, 8 if quick else 24, seed=width)
     reps = 5 if quick else 25
     times: dict[str, list[float]] = {
@@ -82,7 +82,7 @@ def bench_size(width: int, height: int, quick: bool) -> dict[str, Any]:
     found = {"baseline": 0, "detect_full": 0, "detect_roi": 0}
     for image, truth, scene in frames:
         gimbal = scene.gimbal_rad
-        radius = expected_radius_px(camera, cfg, scene.attitude, gimbal, scene.load_ned_m)
+        radius = expected_radius_px(rig, scene.attitude, gimbal, scene.load_ned_m)
         u, v = truth["pixel"]
         full_hint = Hint(None, radius)
         roi_hint = Hint((u + 3.0, v - 3.0), radius)
@@ -97,7 +97,7 @@ def bench_size(width: int, height: int, quick: bool) -> dict[str, Any]:
             times["detect_full"].append(_time(detect, image, params, full_hint))
             times["detect_roi"].append(_time(detect, image, params, roi_hint))
             times["geometry"].append(
-                _time(load_from_pixel, (u, v), camera, cfg, scene.attitude, gimbal)
+                _time(load_from_pixel, (u, v), rig, scene.attitude, gimbal)
             )
             f = dataclasses.replace(frame, seq=seq, t_capture_ns=seq * 33_333_333)
             times["tracker"].append(_time(tracker.process, f))

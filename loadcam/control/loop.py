@@ -317,7 +317,7 @@ class ControlLoop:
         mount = self.cfg.mount
         if mount.gimbal == "servo" and self.attitude is not None:
             self._gimbal, g = servo.step(
-                self._gimbal or servo.GimbalState(), self.attitude, mount, dt
+                self._gimbal or servo.GimbalState(), self.attitude, mount.servo, dt
             )
             channels[mount.servo.roll_channel] = g.servo_us[0]
             channels[mount.servo.pitch_channel] = g.servo_us[1]

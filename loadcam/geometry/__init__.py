@@ -12,6 +12,7 @@ from loadcam.geometry.camera import (
 )
 from loadcam.geometry.load import (
     LoadEstimate,
+    Rig,
     expected_radius_px,
     load_from_pixel,
     load_from_swing,
@@ -36,6 +37,7 @@ __all__ = [
     "FovLinearCamera",
     "LoadEstimate",
     "PinholeCamera",
+    "Rig",
     "body_from_camera",
     "camera_from_config",
     "camera_position_ned",

@@ -9,8 +9,9 @@ intersection: with the camera inside the sphere that is the only one ahead of th
 ``swing_rad = [atan2(e, d), atan2(n, d)]``: the tilt about north (positive when the load
 hangs east of the attachment point) and about east (positive when it hangs north).
 
-The per-frame functions use plain floats (see :mod:`loadcam.geometry.rotations`) so one
-pixel costs a few µs.
+The per-frame functions take a :class:`Rig` (the camera model, its mounting and the load's
+geometry, built once from the config) and use plain floats (see
+:mod:`loadcam.geometry.rotations`) so one pixel costs a few µs.
 """
 
 from __future__ import annotations
@@ -19,11 +20,35 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from loadcam.config import Config
-from loadcam.geometry.camera import CameraModel
+from loadcam.config import CameraConfig, Config, MountConfig
+from loadcam.geometry.camera import CameraModel, camera_from_config
 from loadcam.geometry.mount import camera_position_ned, m3_ned_from_camera
 from loadcam.geometry.rotations import V3, m3_apply, m3_apply_t
 from loadcam.types import Attitude
+
+
+@dataclass(frozen=True)
+class Rig:
+    """What the pixel <-> load maths needs: the camera model, how the camera is mounted
+    (the ``mount`` section, and the ``camera`` section for its rotation about the optical
+    axis) and the load's geometry. Build it once with :meth:`from_config`."""
+
+    camera: CameraModel
+    mount: MountConfig
+    camera_cfg: CameraConfig
+    cable_length_m: float
+    load_diameter_m: float
+
+    @classmethod
+    def from_config(cls, cfg: Config, camera: CameraModel | None = None) -> Rig:
+        """The rig of ``cfg``; ``camera`` overrides the model built from ``cfg.camera``."""
+        return cls(
+            camera=camera_from_config(cfg.camera) if camera is None else camera,
+            mount=cfg.mount,
+            camera_cfg=cfg.camera,
+            cable_length_m=cfg.load.cable_length_m,
+            load_diameter_m=cfg.load.diameter_m,
+        )
 
 
 @dataclass(frozen=True)
@@ -60,28 +85,28 @@ def load_from_swing(
 
 def load_from_pixel(
     pixel: Sequence[float],
-    camera: CameraModel,
-    cfg: Config,
+    rig: Rig,
     attitude: Attitude,
     gimbal_rad: Sequence[float] | None = None,
 ) -> LoadEstimate:
     """The load vector whose centre projects to ``pixel`` (u, v).
 
-    ``gimbal_rad`` (camera relative to body, rad) overrides ``cfg.mount.gimbal``'s angles.
+    ``gimbal_rad`` (camera relative to body, rad) overrides ``rig.mount.gimbal``'s angles.
     Invalid, with a reason: a non-finite pixel, a pixel outside the image, a ray that misses
     the cable sphere, an intersection above the attachment point.
     """
     u, v = float(pixel[0]), float(pixel[1])
     if not (math.isfinite(u) and math.isfinite(v)):
         return LoadEstimate(False, reason=f"pixel is not finite: ({u}, {v})")
+    camera = rig.camera
     if not camera.in_image(u, v):
         w, h = camera.image_size
         return LoadEstimate(False, reason=f"pixel ({u:.1f}, {v:.1f}) is outside the {w}x{h} image")
     r_cam = camera.ray_from_pixel1(u, v)
-    nc = m3_ned_from_camera(attitude, cfg.mount, cfg.camera, gimbal_rad)
+    nc = m3_ned_from_camera(attitude, rig.mount, rig.camera_cfg, gimbal_rad)
     dn, de, dd = m3_apply(nc, r_cam)
-    on, oe, od = camera_position_ned(attitude, cfg.mount)
-    length = cfg.load.cable_length_m
+    on, oe, od = camera_position_ned(attitude, rig.mount)
+    length = rig.cable_length_m
     # |o + t d|^2 = L^2 with |d| = 1:  t^2 + 2 b t + c = 0
     b = on * dn + oe * de + od * dd
     c = on * on + oe * oe + od * od - length * length
@@ -101,7 +126,7 @@ def load_from_pixel(
 
 
 def thesis_load_from_pixel(
-    pixel: Sequence[float], cfg: Config, attitude: Attitude
+    pixel: Sequence[float], rig: Rig, attitude: Attitude
 ) -> tuple[float, float, float]:
     """The thesis' estimate, literally (Vargas 2017, eqs 7.28-7.33), for comparison:
     ``phi = K Px``, ``theta = K Py`` (K = diagonal FOV / diagonal pixels, P from the image
@@ -110,45 +135,44 @@ def thesis_load_from_pixel(
     gimbal, rotated into NED by yaw only (eq 7.30, in loadcam's frames: the default mount
     then the vehicle's heading). Note ``|Gamma_C| != L`` off-centre (e.g. +1.4 % at
     phi = theta = 20°) and the camera offset and any residual tilt are ignored."""
-    w, h = int(cfg.camera.image_size[0]), int(cfg.camera.image_size[1])
-    k = math.radians(cfg.camera.diagonal_fov_deg) / math.hypot(w, h)
+    w, h = int(rig.camera_cfg.image_size[0]), int(rig.camera_cfg.image_size[1])
+    k = math.radians(rig.camera_cfg.diagonal_fov_deg) / math.hypot(w, h)
     phi = k * (float(pixel[0]) - (w - 1) / 2.0)
     theta = k * (float(pixel[1]) - (h - 1) / 2.0)
-    length = cfg.load.cable_length_m
+    length = rig.cable_length_m
     g_cam = (
         length * math.sin(phi),
         length * math.sin(theta),
         length * math.cos(phi) * math.cos(theta),
     )
     level = Attitude(0.0, 0.0, attitude.yaw)
-    nc = m3_ned_from_camera(level, cfg.mount, cfg.camera, (0.0, 0.0))
+    nc = m3_ned_from_camera(level, rig.mount, rig.camera_cfg, (0.0, 0.0))
     n, e, d = m3_apply(nc, g_cam)
     return n, e, d
 
 
 def load_in_camera(
     load_ned_m: Sequence[float],
-    cfg: Config,
+    rig: Rig,
     attitude: Attitude,
     gimbal_rad: Sequence[float] | None = None,
 ) -> V3:
     """The load centre in the camera frame, m."""
-    on, oe, od = camera_position_ned(attitude, cfg.mount)
+    on, oe, od = camera_position_ned(attitude, rig.mount)
     rel = (float(load_ned_m[0]) - on, float(load_ned_m[1]) - oe, float(load_ned_m[2]) - od)
-    return m3_apply_t(m3_ned_from_camera(attitude, cfg.mount, cfg.camera, gimbal_rad), rel)
+    return m3_apply_t(m3_ned_from_camera(attitude, rig.mount, rig.camera_cfg, gimbal_rad), rel)
 
 
 def pixel_from_load(
     load_ned_m: Sequence[float],
-    camera: CameraModel,
-    cfg: Config,
+    rig: Rig,
     attitude: Attitude,
     gimbal_rad: Sequence[float] | None = None,
 ) -> tuple[float, float] | None:
     """The pixel (u, v) where the load centre projects, or None when it is behind the camera
     (or beyond the distortion model's valid range). The pixel may lie outside the image."""
-    x, y, z = load_in_camera(load_ned_m, cfg, attitude, gimbal_rad)
-    u, v, ok = camera.pixel_from_ray1(x, y, z)
+    x, y, z = load_in_camera(load_ned_m, rig, attitude, gimbal_rad)
+    u, v, ok = rig.camera.pixel_from_ray1(x, y, z)
     return (u, v) if ok else None
 
 
@@ -189,20 +213,20 @@ def silhouette_rays(centre_cam: V3, radius_m: float, n: int) -> list[V3] | None:
 
 
 def expected_radius_px(
-    camera: CameraModel,
-    cfg: Config,
+    rig: Rig,
     attitude: Attitude,
     gimbal_rad: Sequence[float] | None = None,
     load_ned_m: Sequence[float] | None = None,
 ) -> float:
-    """Apparent radius (px) of the load (a sphere of ``load.diameter_m``) at ``load_ned_m``,
+    """Apparent radius (px) of the load (a sphere of ``load_diameter_m``) at ``load_ned_m``,
     default straight below the attachment point at the cable length: the mean distance from
     the centre's projection to 8 points of the projected silhouette (so distortion and
     obliquity are included). 0.0 when the load is behind the camera."""
-    where = (0.0, 0.0, cfg.load.cable_length_m) if load_ned_m is None else load_ned_m
-    c = load_in_camera(where, cfg, attitude, gimbal_rad)
+    camera = rig.camera
+    where = (0.0, 0.0, rig.cable_length_m) if load_ned_m is None else load_ned_m
+    c = load_in_camera(where, rig, attitude, gimbal_rad)
     cu, cv, ok = camera.pixel_from_ray1(*c)
-    rays = silhouette_rays(c, 0.5 * cfg.load.diameter_m, 8)
+    rays = silhouette_rays(c, 0.5 * rig.load_diameter_m, 8)
     if not ok or rays is None:
         return 0.0
     total = 0.0

@@ -20,9 +20,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
 
-from loadcam.config import Config, MountConfig, ServoGimbalConfig
+from loadcam.config import ServoGimbalConfig
 from loadcam.types import Attitude
 
 PWM_CENTRE_US = 1500.0
@@ -49,26 +48,13 @@ class GimbalOutput:
     residual_rad: tuple[float, float]
 
 
-def _servo_cfg(cfg: Any) -> ServoGimbalConfig:
-    if isinstance(cfg, Config):
-        return cfg.mount.servo
-    if isinstance(cfg, MountConfig):
-        return cfg.servo
-    if isinstance(cfg, ServoGimbalConfig):
-        return cfg
-    if cfg is None:
-        return ServoGimbalConfig()
-    raise TypeError(f"gimbal config must be Config, MountConfig or ServoGimbalConfig, got {cfg!r}")
-
-
 def _clamp(x: float, lo: float, hi: float) -> float:
     return lo if x < lo else hi if x > hi else x
 
 
-def servo_limits_rad(cfg: Config | MountConfig | ServoGimbalConfig | None) -> tuple[float, float]:
+def servo_limits_rad(s: ServoGimbalConfig) -> tuple[float, float]:
     """Largest |angle| per axis (roll, pitch): the mechanical travel, or what 1000..2000 µs
     can command, whichever is smaller."""
-    s = _servo_cfg(cfg)
     pwm_lim = (PWM_MAX_US - PWM_CENTRE_US) / s.us_per_rad
     return (
         min(math.radians(s.roll_limit_deg), pwm_lim),
@@ -76,11 +62,9 @@ def servo_limits_rad(cfg: Config | MountConfig | ServoGimbalConfig | None) -> tu
     )
 
 
-def servo_command_rad(
-    attitude: Attitude, cfg: Config | MountConfig | ServoGimbalConfig | None
-) -> tuple[float, float]:
+def servo_command_rad(attitude: Attitude, servo: ServoGimbalConfig) -> tuple[float, float]:
     """The servo angles commanded for ``attitude``: reversed roll and pitch, clamped."""
-    lr, lp = servo_limits_rad(cfg)
+    lr, lp = servo_limits_rad(servo)
     return _clamp(-attitude.roll, -lr, lr), _clamp(-attitude.pitch, -lp, lp)
 
 
@@ -92,13 +76,13 @@ def pwm_us(angle_rad: float, us_per_rad: float) -> int:
 def step(
     state: GimbalState,
     attitude: Attitude,
-    cfg: Config | MountConfig | ServoGimbalConfig | None,
+    s: ServoGimbalConfig,
     dt: float,
 ) -> tuple[GimbalState, GimbalOutput]:
-    """Advance the servo gimbal by ``dt`` s towards the command for ``attitude``."""
+    """Advance the servo gimbal (``mount.servo``) by ``dt`` s towards the command for
+    ``attitude``."""
     if not (dt >= 0.0 and math.isfinite(dt)):
         raise ValueError(f"dt must be a finite number >= 0 s, got {dt!r}")
-    s = _servo_cfg(cfg)
     cmd = servo_command_rad(attitude, s)
     tau = s.time_constant_s
     alpha = 1.0 if tau <= 0.0 else 1.0 - math.exp(-dt / tau)
@@ -117,13 +101,13 @@ def gimbal_for_mode(
     mode: str,
     attitude: Attitude,
     state: GimbalState | None = None,
-    cfg: Config | MountConfig | ServoGimbalConfig | None = None,
+    servo: ServoGimbalConfig | None = None,
 ) -> tuple[float, float]:
     """Camera angles relative to the body (roll, pitch) rad for a ``mount.gimbal`` mode.
 
     ``level``: ``(-roll, -pitch)`` exactly; ``fixed``: ``(0, 0)``; ``servo``: the angles
     in ``state`` when given (the servos' lagging position), else the steady state for
-    ``attitude`` (the clamped command; limits from ``cfg``, defaults when None).
+    ``attitude`` (the clamped command; limits from ``servo``, the defaults when None).
     """
     if mode == "level":
         return -attitude.roll, -attitude.pitch
@@ -132,5 +116,5 @@ def gimbal_for_mode(
     if mode == "servo":
         if state is not None:
             return state.angle_rad
-        return servo_command_rad(attitude, cfg)
+        return servo_command_rad(attitude, servo or ServoGimbalConfig())
     raise ValueError(f"gimbal mode must be one of {', '.join(GIMBAL_MODES)}, got {mode!r}")

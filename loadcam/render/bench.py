@@ -25,7 +25,7 @@ import cv2
 import numpy as np
 
 from loadcam.config import Config, replace_section
-from loadcam.geometry import camera_from_config, load_from_pixel, ned_from_body, rot_z
+from loadcam.geometry import Rig, camera_from_config, load_from_pixel, ned_from_body, rot_z
 from loadcam.render.renderer import camera_cache, render
 from loadcam.render.scene import random_scene
 from loadcam.render.texture import TEXEL_M, TILE_PX, ground_texture
@@ -73,12 +73,12 @@ def bench_geometry(quick: bool) -> dict[str, Any]:
     base = _median_s(lambda: _naive_load_from_pixel(uv, base_cfg, att), repeat, number)
     out: dict[str, Any] = {"baseline_naive_numpy_us": round(base * 1e6, 2)}
     for name, cfg in cfgs.items():
-        cam = camera_from_config(cfg.camera)
-        est = load_from_pixel(uv, cam, cfg, att)
+        rig = Rig.from_config(cfg, camera_from_config(cfg.camera))
+        est = load_from_pixel(uv, rig, att)
         assert est.valid, est.reason
 
-        def one(cam: Any = cam, cfg: Config = cfg) -> object:
-            return load_from_pixel(uv, cam, cfg, att)
+        def one(rig: Rig = rig) -> object:
+            return load_from_pixel(uv, rig, att)
 
         t = _median_s(one, repeat, number)
         out[f"{name}_us"] = round(t * 1e6, 2)

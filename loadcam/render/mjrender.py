@@ -33,7 +33,7 @@ import cv2
 import numpy as np
 
 from loadcam.config import CameraConfig, Config
-from loadcam.geometry.load import pixel_from_load
+from loadcam.geometry.load import Rig, pixel_from_load
 from loadcam.geometry.mount import (
     camera_position_ned,
     m3_ned_from_camera,
@@ -407,7 +407,7 @@ class MujocoRenderer:
         img = sensor(img, scene, cc)
         att = scene.attitude
         g = resolve_gimbal(att, cfg.mount, scene.gimbal_rad)
-        px = pixel_from_load(scene.load_ned_m, cc.model, cfg, att, g)
+        px = pixel_from_load(scene.load_ned_m, Rig.from_config(cfg, cc.model), att, g)
         centre_cam = (np.array(scene.load_ned_m) - cam_ned) @ r_nc
         size = scene.load_diameter_m or cfg.load.diameter_m
         area, inside = load_silhouette_area_px(cc, centre_cam, size, clip=True)

@@ -120,7 +120,7 @@ def _flown(
         if cfg.mount.gimbal == "servo":
             out = None
             for _ in range(sub):
-                gstate, out = step(gstate, att, cfg.mount, dt / sub)
+                gstate, out = step(gstate, att, cfg.mount.servo, dt / sub)
             assert out is not None
             gimbal = out.gimbal_rad
         else:

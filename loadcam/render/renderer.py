@@ -39,7 +39,7 @@ import numpy as np
 
 from loadcam.config import CameraConfig, Config, to_dict
 from loadcam.geometry.camera import CameraModel, PinholeCamera, camera_from_config
-from loadcam.geometry.load import pixel_from_load, silhouette_rays, swing_from_load
+from loadcam.geometry.load import Rig, pixel_from_load, silhouette_rays, swing_from_load
 from loadcam.geometry.mount import camera_position_ned, m3_ned_from_camera, resolve_gimbal
 from loadcam.geometry.rotations import m3_ned_from_body, m3_rot_z
 from loadcam.render.scene import GroundPatch, Scene
@@ -726,7 +726,7 @@ def render(scene: Scene, cfg: Config) -> tuple[np.ndarray, dict[str, Any]]:
             load_vis *= 1.0 - hidden[ly0:ly1, lx0:lx1].astype(np.float32) / 255.0
     img = sensor(img, scene, cc)
 
-    px = pixel_from_load(scene.load_ned_m, model, cfg, att, g)
+    px = pixel_from_load(scene.load_ned_m, Rig.from_config(cfg, model), att, g)
     vis_sum = float(load_vis.sum()) if load_vis is not None else 0.0
     if load_area <= 0.0:
         load_area = vis_sum

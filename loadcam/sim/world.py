@@ -416,7 +416,7 @@ class World:
         self._feed_fc(state)
         if self.cfg.mount.gimbal == "servo":
             self._gimbal_state, _ = gimbal_step(
-                self._gimbal_state, Attitude(*state.attitude), self.cfg, self._dt
+                self._gimbal_state, Attitude(*state.attitude), self.cfg.mount.servo, self._dt
             )
         t = state.t_s
         if t >= self._next_pose:

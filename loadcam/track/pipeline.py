@@ -33,6 +33,7 @@ from loadcam.config import Config, DetectConfig
 from loadcam.detect import DetectResult, Hint, detect, weakest_gate
 from loadcam.detect.adaptive import ADAPT_MIN_CONFIDENCE, VWindow, adapted, learn
 from loadcam.geometry import (
+    Rig,
     camera_from_config,
     expected_radius_px,
     load_from_pixel,
@@ -90,22 +91,21 @@ def silhouette_offset_px(
 
 def sphere_centre_pixel(
     centroid_px: tuple[float, float],
-    camera: CameraModel,
-    cfg: Config,
+    rig: Rig,
     attitude: Attitude,
     gimbal_rad: tuple[float, float],
     iterations: int = 1,
 ) -> tuple[float, float]:
     """The pixel of the sphere's centre whose silhouette has ``centroid_px`` as area
     centroid (fixed-point iteration on the offset; the centroid itself if it fails)."""
-    radius = 0.5 * cfg.load.diameter_m
+    radius = 0.5 * rig.load_diameter_m
     pixel = centroid_px
     for _ in range(iterations):
-        est = load_from_pixel(pixel, camera, cfg, attitude, gimbal_rad)
+        est = load_from_pixel(pixel, rig, attitude, gimbal_rad)
         if not est.valid or est.load_ned_m is None:
             return pixel
-        centre = load_in_camera(est.load_ned_m, cfg, attitude, gimbal_rad)
-        off = silhouette_offset_px(centre, radius, camera)
+        centre = load_in_camera(est.load_ned_m, rig, attitude, gimbal_rad)
+        off = silhouette_offset_px(centre, radius, rig.camera)
         if off is None:
             return pixel
         pixel = (centroid_px[0] - off[0], centroid_px[1] - off[1])
@@ -119,6 +119,7 @@ class Tracker:
         self.cfg = cfg
         self.live = live
         self.camera = camera_from_config(cfg.camera)
+        self.rig = Rig.from_config(cfg, self.camera)
         self.detect_cfg = cfg.detect
         self._load: tuple[float, float, float] | None = None
         self._vel = (0.0, 0.0, 0.0)
@@ -205,16 +206,17 @@ class Tracker:
     def hint(self, frame: Frame, attitude: Attitude, gimbal: tuple[float, float]) -> Hint:
         """What the detector is told before it looks at ``frame``."""
         predicted = self._predicted_load(frame.t_capture_ns)
-        radius = expected_radius_px(self.camera, self.cfg, attitude, gimbal, predicted)
+        rig = self.rig
+        radius = expected_radius_px(rig, attitude, gimbal, predicted)
         pixel = None
         if predicted is not None:
-            pixel = pixel_from_load(predicted, self.camera, self.cfg, attitude, gimbal)
+            pixel = pixel_from_load(predicted, rig, attitude, gimbal)
 
         def radius_at(u: float, v: float) -> float:
-            est = load_from_pixel((u, v), self.camera, self.cfg, attitude, gimbal)
+            est = load_from_pixel((u, v), rig, attitude, gimbal)
             if not est.valid:
                 return radius
-            return expected_radius_px(self.camera, self.cfg, attitude, gimbal, est.load_ned_m)
+            return expected_radius_px(rig, attitude, gimbal, est.load_ned_m)
 
         return Hint(pixel, radius if radius > 0 else None, radius_at=radius_at)
 
@@ -271,8 +273,8 @@ class Tracker:
             self.detections += 1
             pixel = result.pixel
             if self.detect_cfg.sphere_correction and self.cfg.load.shape == "sphere":
-                pixel = sphere_centre_pixel(pixel, self.camera, self.cfg, att, gimbal)
-            est = load_from_pixel(pixel, self.camera, self.cfg, att, gimbal)
+                pixel = sphere_centre_pixel(pixel, self.rig, att, gimbal)
+            est = load_from_pixel(pixel, self.rig, att, gimbal)
             if est.valid and est.load_ned_m is not None and est.swing_rad is not None:
                 valid, load, swing = True, est.load_ned_m, est.swing_rad
                 self.valid += 1

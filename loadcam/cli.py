@@ -26,7 +26,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "fc-info": ("loadcam.msp.cli", "query a flight controller over MSP"),
     "monitor": ("loadcam.bus.monitor", "watch vehicles on the bus from a ground laptop"),
     "view": ("loadcam.view", "the live picture in a Rerun viewer: camera, swing, 3-D, modes"),
-    "tune": ("loadcam.bus.tune", "propose and apply HSV detection thresholds"),
+    "tune": ("loadcam.tune", "propose and apply HSV detection thresholds"),
     "calibrate": ("loadcam.calibrate", "calibrate a camera from chessboard images"),
     "record": ("loadcam.capture.record", "record frames from a source into a recording folder"),
     "render": ("loadcam.render.cli", "render synthetic scenes or recordings with ground truth"),
@@ -37,7 +37,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "bench": ("loadcam.bench", "run the speed and accuracy benchmarks"),
     "doctor": ("loadcam.doctor", "check a vehicle's camera, FC link, bus and config"),
     "keys": ("loadcam.keys", "generate TLS keys and certificates for the ground link"),
-    "gateway": ("loadcam.bus.security", "run the drone's secured ground gateway (TLS, auth, ACL)"),
+    "gateway": ("loadcam.gateway", "run the drone's secured ground gateway (TLS, auth, ACL)"),
 }
 # Modules that register flight-controller URL schemes (loadcam.msp.transport.register_scheme),
 # imported before a sub-command is built: the simulated FC's ``sim``.

@@ -19,10 +19,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from loadcam.bus.session import Bus, open_session
-from loadcam.bus.tune import save_hsv
 from loadcam.config import BusConfig, ConfigError, DetectConfig, load_config
 from loadcam.detect import threshold
 from loadcam.detect.tuning import propose_hsv
+from loadcam.tune import save_hsv
 
 ROOT = Path(__file__).resolve().parents[1]
 SWING = ROOT / "recorded_frames" / "swing"

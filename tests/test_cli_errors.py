@@ -380,8 +380,8 @@ def test_old_spellings_still_parse_but_are_not_advertised(
 
 def test_tune_save_creates_a_new_file(tmp_path: Path) -> None:
     """``tune --save NEW.yaml``: a new vehicle file holding just the detect section."""
-    from loadcam.bus.tune import save_hsv
     from loadcam.config import load_config
+    from loadcam.tune import save_hsv
 
     path = tmp_path / "new" / "drone.yaml"
     save_hsv(path, [5, 80, 60], [25, 255, 255])

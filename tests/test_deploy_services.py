@@ -103,7 +103,7 @@ def test_gateway_speaks_sd_notify(notify: tuple[socket.socket, str], tmp_path: P
     )
     log = tmp_path / "gateway.log"
     messages, code = _run_as_service(
-        [sys.executable, "-m", "loadcam.bus.security", "--config", str(cfg)], notify, 2.0, log
+        [sys.executable, "-m", "loadcam.gateway", "--config", str(cfg)], notify, 2.0, log
     )
     assert code == 0, log.read_text()
     _check_protocol(messages, 2.0, log)
@@ -114,7 +114,7 @@ def test_gateway_refuses_a_config_without_keys(tmp_path: Path) -> None:
     cfg = tmp_path / "vehicle.yaml"
     cfg.write_text("security: {keys_dir: ''}\n")
     r = subprocess.run(
-        [sys.executable, "-m", "loadcam.bus.security", "--config", str(cfg)],
+        [sys.executable, "-m", "loadcam.gateway", "--config", str(cfg)],
         capture_output=True,
         text=True,
         timeout=30,

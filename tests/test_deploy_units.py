@@ -62,7 +62,7 @@ def test_exec_start_is_a_valid_loadcam_command_line(name: str) -> None:
 
 def test_gateway_exec_start_parses() -> None:
     argv = shlex.split(_unit("loadcam-gateway.service")["Service"]["ExecStart"])
-    assert argv[1:4] == ["-m", "loadcam.bus.security", "--config"]
+    assert argv[1:4] == ["-m", "loadcam.gateway", "--config"]
 
 
 def test_target_pulls_in_all_services() -> None:

@@ -23,17 +23,10 @@ IMPURE = {"cv2", "zenoh", "serial", "argparse", "yaml"}
 
 # Command modules imported by another module than the entry point (loadcam.cli).
 COMMAND_IMPORTS = {
-    # the gateway command's module is also the secured link's library (drone_config,
-    # KeySet): split the command out of it
-    ("loadcam.doctor", "loadcam.bus.security"),
-    ("loadcam.keys", "loadcam.bus.security"),
     ("loadcam.sim.demo", "loadcam.sim.cli"),  # demo is a preset of sim
 }
 # Package-level cycles still to break (package = loadcam.<first part>).
-CYCLES = {
-    ("loadcam.bus", "loadcam.capture"),  # capture.zenoh_source <- bus.session; bus.tune -> capture
-    ("loadcam.bus", "loadcam.track"),  # track.service <- bus.session; bus.tune -> track
-}
+CYCLES: set[tuple[str, str]] = set()
 # Pure modules that still import an impure package: engineer ux is moving the command
 # line and YAML out of geometry/calibrate.py (issue 14 item 3).
 IMPURE_EXCEPTIONS = {
@@ -41,7 +34,7 @@ IMPURE_EXCEPTIONS = {
 }
 # Imports of loadcam modules inside functions (they hide the dependency graph): allowed
 # for optional heavy dependencies only; this many remain and the number may only fall.
-MAX_FUNCTION_LEVEL = 58  # (importing module, imported module) pairs
+MAX_FUNCTION_LEVEL = 48  # (importing module, imported module) pairs
 
 
 def _modules() -> dict[str, Path]:

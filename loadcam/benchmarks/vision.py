@@ -96,9 +96,7 @@ def bench_size(width: int, height: int, quick: bool) -> dict[str, Any]:
             times["baseline"].append(_time(detect_baseline, image, params))
             times["detect_full"].append(_time(detect, image, params, full_hint))
             times["detect_roi"].append(_time(detect, image, params, roi_hint))
-            times["geometry"].append(
-                _time(load_from_pixel, (u, v), rig, scene.attitude, gimbal)
-            )
+            times["geometry"].append(_time(load_from_pixel, (u, v), rig, scene.attitude, gimbal))
             f = dataclasses.replace(frame, seq=seq, t_capture_ns=seq * 33_333_333)
             times["tracker"].append(_time(tracker.process, f))
             times["baseline_hsv"].append(_time(detect_baseline, image, params_hsv))

@@ -5,7 +5,9 @@
   (publish, latest-value slots, bounded queues, queryables, counters), ``add_bus_arguments``;
 * :mod:`loadcam.bus.monitor` — ``loadcam monitor`` (ground table, ``--json``, ``--record``,
   ``--replay``);
-* :mod:`loadcam.bus.tune` — ``loadcam tune`` (the command: YAML save, online apply; the HSV
-  maths is :mod:`loadcam.detect.tuning`);
-* :mod:`loadcam.bus.security` — the secured ground link (deployment).
+* :mod:`loadcam.bus.security` — the secured ground link's Zenoh configuration (deployment;
+  the ``loadcam gateway`` command is :mod:`loadcam.gateway`).
+
+``loadcam tune`` is :mod:`loadcam.tune` (it uses the bus, the capture sources and the
+tracker, so it sits above all three).
 """

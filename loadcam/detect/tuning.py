@@ -2,7 +2,7 @@
 load, evaluate bounds over a recording, draw a contact sheet of mask overlays.
 
 Pure functions on images and frames (no bus, no files); the command line is
-:mod:`loadcam.bus.tune`.
+:mod:`loadcam.tune`.
 """
 
 from __future__ import annotations

@@ -38,6 +38,9 @@ from typing import Any
 
 import cv2
 
+from loadcam.bus import topics
+from loadcam.bus.session import add_bus_arguments, config_from_args, open_bus
+from loadcam.capture import SourceError, open_source
 from loadcam.config import Config, ConfigError, DetectConfig, load_config
 from loadcam.detect.tuning import (
     HSV,
@@ -50,7 +53,9 @@ from loadcam.detect.tuning import (
     region_pixels,
 )
 from loadcam.errors import CliError
+from loadcam.timing import now_ns
 from loadcam.track.pipeline import Tracker
+from loadcam.types import Frame
 from loadcam.yamledit import write_config_keys
 
 _IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
@@ -94,9 +99,6 @@ def apply_online(
     """Put the bounds to a running tracker, wait for its acknowledgement (its queryable
     shows them in force), then measure the detection rate over the frames of the next
     ``watch_s`` seconds from its status counters. Returns (reply, rate or None)."""
-    from loadcam.bus import topics
-    from loadcam.timing import now_ns
-
     deadline = now_ns() + int(timeout_s * 1e9)
     status = bus.latest("status", vehicle_id=vehicle_id)
     replies: list[dict[str, Any]] = []
@@ -156,8 +158,6 @@ def _floats(text: str, n: int, what: str) -> list[float]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from loadcam.bus.session import add_bus_arguments
-
     parser.add_argument(
         "--config", metavar="FILE", help="vehicle config (default: the recording's)"
     )
@@ -222,10 +222,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _load_frames(spec: str, cfg: Config, max_frames: int | None) -> tuple[list[Any], Path | None]:
-    from loadcam.capture import SourceError, open_source
-    from loadcam.timing import now_ns
-    from loadcam.types import Frame
-
     if spec.lower().endswith(_IMAGE_SUFFIXES) and ":" not in spec.split("/")[0]:
         image = cv2.imread(spec, cv2.IMREAD_COLOR)
         if image is None:
@@ -361,8 +357,6 @@ def run(args: argparse.Namespace) -> int:
             print(f"tune: wrote contact sheet {args.sheet} ({sheet.shape[1]}x{sheet.shape[0]})")
 
     if online:
-        from loadcam.bus.session import config_from_args, open_bus
-
         bus_cfg = config_from_args(cfg, args)
         vid = bus_cfg.vehicle.id
         bus = open_bus(bus_cfg)

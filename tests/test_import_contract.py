@@ -22,9 +22,7 @@ PURE = ("loadcam.geometry", "loadcam.control.laws", "loadcam.control.step",
 IMPURE = {"cv2", "zenoh", "serial", "argparse", "yaml"}
 
 # Command modules imported by another module than the entry point (loadcam.cli).
-COMMAND_IMPORTS = {
-    ("loadcam.sim.demo", "loadcam.sim.cli"),  # demo is a preset of sim
-}
+COMMAND_IMPORTS: set[tuple[str, str]] = set()
 # Package-level cycles still to break (package = loadcam.<first part>).
 CYCLES: set[tuple[str, str]] = set()
 # Pure modules that still import an impure package: engineer ux is moving the command
@@ -34,7 +32,7 @@ IMPURE_EXCEPTIONS = {
 }
 # Imports of loadcam modules inside functions (they hide the dependency graph): allowed
 # for optional heavy dependencies only; this many remain and the number may only fall.
-MAX_FUNCTION_LEVEL = 48  # (importing module, imported module) pairs
+MAX_FUNCTION_LEVEL = 39  # (importing module, imported module) pairs
 
 
 def _modules() -> dict[str, Path]:

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from loadcam.sim import report
+from loadcam.sim import logs, report
 
 PERIOD = 1.85
 TAU = 2.0  # decay time constant of the synthetic swing, s
@@ -29,7 +29,7 @@ def write_run(
     """A run whose swing (about east) is ``amp exp(-(t - t_step)/tau) sin(...)`` after the
     step, 0 before; the vehicle sits 0.1 m east of its reference all along."""
     folder.mkdir(parents=True, exist_ok=True)
-    log = report.CsvLog(folder / "truth.csv", report.TRUTH_COLUMNS)
+    log = logs.CsvLog(folder / "truth.csv", logs.TRUTH_COLUMNS)
     w = 2 * math.pi / PERIOD
     for i in range(int(t_total * 100) + 1):
         t = i / 100
@@ -112,8 +112,8 @@ def test_no_swing_settles_at_once(tmp_path: Path) -> None:
 
 def test_estimator_error_against_the_truth_at_capture_time(tmp_path: Path) -> None:
     write_run(tmp_path)
-    truth = report.read_log(tmp_path / "truth.csv")
-    log = report.CsvLog(tmp_path / "track.csv", report.TRACK_COLUMNS)
+    truth = logs.read_log(tmp_path / "truth.csv")
+    log = logs.CsvLog(tmp_path / "track.csv", logs.TRACK_COLUMNS)
     for k in range(300):
         t_cap = 1_000_000_000 + 200 * 10_000_000 + k * 33_000_000
         sw_e = float(np.interp(t_cap, truth["t_ns"], truth["swing_e_rad"]))
@@ -139,10 +139,10 @@ def test_estimator_error_against_the_truth_at_capture_time(tmp_path: Path) -> No
 def test_a_torn_last_line_is_skipped(tmp_path: Path) -> None:
     write_run(tmp_path)
     path = tmp_path / "truth.csv"
-    n = len(report.read_log(path)["t_s"])
+    n = len(logs.read_log(path)["t_s"])
     with path.open("a") as f:
         f.write("99.0,123,aft")  # the writer killed mid-row
-    assert len(report.read_log(path)["t_s"]) == n
+    assert len(logs.read_log(path)["t_s"]) == n
 
 
 def test_comparisons_and_targets() -> None:
@@ -216,7 +216,7 @@ def test_controller_figures_from_its_black_box(tmp_path: Path) -> None:
     """A black box whose swing estimate is the truth 50 ms late, with one failsafe row:
     the delay is recovered and the failsafe is a finding."""
     write_run(tmp_path)
-    truth = report.read_log(tmp_path / "truth.csv")
+    truth = logs.read_log(tmp_path / "truth.csv")
     bb = tmp_path / "blackbox"
     bb.mkdir()
     with (bb / "control-1.csv").open("w", newline="") as f:

@@ -27,25 +27,19 @@ studies; its report says which driver made it.
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import json
-import signal
 import sys
-from collections.abc import Callable
 from pathlib import Path
-from types import FrameType
 from typing import Any
 
 from loadcam.config import Config, ConfigError, load_config, replace_section
 from loadcam.errors import CliError
 from loadcam.output import command_prefix, write_report_json
-from loadcam.sim import runner, sweep
-from loadcam.sim.sitl import flight_summary
+from loadcam.sim import report, runner, sweep
+from loadcam.sim.batch import build_report, interrupt_on_sigterm, run_many
+from loadcam.sim.scenarios import SCENARIOS
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from loadcam.sim.scenarios import SCENARIOS
-
     parser.add_argument(
         "--scenario",
         default="step",
@@ -111,8 +105,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def scenario_list(text: str) -> list[str]:
-    from loadcam.sim.scenarios import SCENARIOS
-
     names = list(SCENARIOS) if text == "all" else [n.strip() for n in text.split(",") if n.strip()]
     if not names:
         raise CliError("--scenario needs a name, a comma-separated list or 'all'")
@@ -141,133 +133,7 @@ def config_from_args(args: argparse.Namespace) -> Config:
     return cfg
 
 
-def run_many(
-    cfg: Config,
-    names: list[str],
-    out: Path,
-    *,
-    settle_s: float | None = None,
-    after_s: float | None = None,
-    plots: bool = True,
-    announce: Callable[[str], None] | None = None,
-    fast: bool = False,
-    vision: str = "model",
-    fc_spec: str = "sim",
-    bus_port: int | None = None,
-) -> dict[str, Any]:
-    """Run the named scenarios one after the other; returns the report (module docstring)."""
-    from loadcam.sim import runner
-    from loadcam.sim.scenarios import SCENARIOS
-
-    status = runner.StatusLine()
-    results: dict[str, Any] = {}
-    for name in names:
-        sc = SCENARIOS[name]
-        if settle_s is not None:
-            sc = dataclasses.replace(sc, settle_s=settle_s)
-        if after_s is not None:
-            sc = dataclasses.replace(sc, after_s=after_s)
-        status.print(f"== scenario {name}: {sc.description}")
-        if fast:
-            from loadcam.sim.fast import run_fast
-
-            results[name] = run_fast(cfg, sc, out / name, vision=vision, status=status)
-        else:
-            results[name] = runner.run_scenario(
-                cfg,
-                sc,
-                out / name,
-                status=status,
-                announce=announce,
-                fc_spec=fc_spec,
-                bus_port=bus_port,
-            )
-    return build_report(cfg, names, out, results, plots=plots, fast=fast, vision=vision)
-
-
-def build_report(
-    cfg: Config,
-    names: list[str],
-    out: Path,
-    results: dict[str, Any],
-    *,
-    plots: bool = True,
-    fast: bool = False,
-    vision: str = "model",
-) -> dict[str, Any]:
-    """The report of the runs in ``out`` (figures per scenario, comparisons, targets, plots)."""
-    from loadcam.sim import report
-    from loadcam.sim.scenarios import CAMERA_OFF_BASELINES, COMPARISONS
-
-    rep: dict[str, Any] = {
-        "scenarios": results,
-        "comparisons": report.comparisons(results, COMPARISONS),
-        "cable_length_m": _one({f.get("cable_length_m") for f in results.values()})
-        or cfg.load.cable_length_m,
-        "load_mass_kg": cfg.load.mass_kg,
-        "vehicle_and_load_mass_kg": cfg.control.mass_kg,
-        "camera_fps": cfg.camera.fps,
-        "camera_latency_ms": cfg.camera.latency_ms,
-        "out_dir": str(out),
-        "driver": f"fast ({vision} vision, simulated clock)" if fast else "realtime (processes)",
-        "fc": _flown_by(out, names),
-    }
-    flown = {n: flight_summary(out / n) for n in names}
-    if any(flown.values()):
-        rep["firmware_in_the_loop"] = {n: f for n, f in flown.items() if f}
-    camera_off = report.camera_off_report(out, names, CAMERA_OFF_BASELINES)
-    if camera_off:
-        rep["camera_off"] = camera_off
-    rep["targets"] = report.targets(rep) + report.camera_off_targets(camera_off)
-    if plots:
-        from loadcam.plot import PlotError
-
-        pngs: list[str] = []
-        try:
-            for name in names:
-                pngs += [str(p) for p in report.plot_runs({name: out / name}, out / name)]
-            for pair, (a, b) in COMPARISONS.items():
-                if a in results and b in results:
-                    runs = {"swing-free": out / a, "no swing-free": out / b}
-                    pngs += [str(p) for p in report.plot_runs(runs, out / f"compare_{pair}")]
-        except PlotError as exc:
-            rep["plots_skipped"] = str(exc)
-        rep["plots"] = pngs
-    return rep
-
-
-def _flown_by(out: Path, names: list[str]) -> str:
-    """Which flight controller flew the runs (from their scenario.json)."""
-    seen = set()
-    for name in names:
-        try:
-            fc = json.loads((out / name / "scenario.json").read_text(encoding="utf-8")).get("fc")
-        except (OSError, ValueError):
-            continue
-        if not isinstance(fc, dict):
-            seen.add("sim: loadcam's simulated FC (angle-mode model)")
-        elif fc.get("kind") == "betaflight-sitl":
-            seen.add(
-                f"betaflight-sitl: {fc.get('variant', '?')} {fc.get('fc_version', '?')} "
-                f"(MSP API {fc.get('api_version', '?')}), rigid-body QUADX"
-            )
-        else:
-            seen.add(f"sim: {fc.get('what', 'loadcam simulated FC')}")
-    return "; ".join(sorted(seen)) or "unknown"
-
-
-def _one(values: set[Any]) -> Any:
-    """The value when all runs agree on it, else None."""
-    return next(iter(values)) if len(values) == 1 else None
-
-
-def _sigterm(_signum: int, _frame: FrameType | None) -> None:
-    raise KeyboardInterrupt
-
-
 def run(args: argparse.Namespace) -> int:
-    from loadcam.sim import report, runner
-
     if args.after_s is not None and args.after_s < 5.0:
         raise CliError(
             f"--after-s must be >= 5 (the residual swing is measured 5 s after), got {args.after_s}"
@@ -297,8 +163,6 @@ def run(args: argparse.Namespace) -> int:
         except OSError as exc:
             raise CliError(f"cannot create --out {out}: {exc.strerror or exc}") from exc
     if args.recompute:
-        from loadcam.sim import report
-
         have = [n for n in names if (out / n / "scenario.json").is_file()]
         if not have:
             raise CliError(f"--recompute: no scenario logs of {', '.join(names)} in {out}")
@@ -314,25 +178,23 @@ def run(args: argparse.Namespace) -> int:
         if args.report_json:
             write_report_json(args.report_json, rep)
         return 0
-    old = signal.signal(signal.SIGTERM, _sigterm)
     try:
-        rep = run_many(
-            cfg,
-            names,
-            out,
-            settle_s=args.settle_s,
-            after_s=args.after_s,
-            plots=not args.no_plots,
-            announce=lambda text: print(text, file=sys.stderr, flush=True),
-            fast=args.fast,
-            vision=vision,
-            fc_spec=args.fc,
-        )
+        with interrupt_on_sigterm():
+            rep = run_many(
+                cfg,
+                names,
+                out,
+                settle_s=args.settle_s,
+                after_s=args.after_s,
+                plots=not args.no_plots,
+                announce=lambda text: print(text, file=sys.stderr, flush=True),
+                fast=args.fast,
+                vision=vision,
+                fc_spec=args.fc,
+            )
     except runner.SimError as exc:
         print(f"loadcam sim: {exc}", file=sys.stderr)
         return 1
-    finally:
-        signal.signal(signal.SIGTERM, old)
     print(report.format_report(rep))
     print(report.format_legend(rep))
     print(report.describe_outputs(rep, command_prefix()))

@@ -14,12 +14,14 @@ where the plots are and what each shows, and the commands to look again.
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 from pathlib import Path
 
+from loadcam.config import load_config
 from loadcam.errors import CliError
 from loadcam.output import command_prefix, write_report_json
+from loadcam.sim import report, runner
+from loadcam.sim.batch import interrupt_on_sigterm, run_many
 
 DEMO_SCENARIOS = ["step", "step_no_swing_free"]
 SETTLE_S = 2.0
@@ -55,10 +57,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from loadcam.config import load_config
-    from loadcam.sim import report, runner
-    from loadcam.sim.cli import _sigterm, run_many
-
     if not 0 <= args.port <= 65535:
         raise CliError(f"--port must be in 0..65535, got {args.port}")
     cfg = load_config(args.config)
@@ -86,23 +84,21 @@ def run(args: argparse.Namespace) -> int:
             "--listen none --wait 0)"
         )
     say(STATUS_LEGEND)
-    old = signal.signal(signal.SIGTERM, _sigterm)
     try:
-        rep = run_many(
-            cfg,
-            DEMO_SCENARIOS,
-            out,
-            settle_s=SETTLE_S,
-            after_s=AFTER_S,
-            plots=not args.no_plots,
-            announce=say,
-            bus_port=port,
-        )
+        with interrupt_on_sigterm():
+            rep = run_many(
+                cfg,
+                DEMO_SCENARIOS,
+                out,
+                settle_s=SETTLE_S,
+                after_s=AFTER_S,
+                plots=not args.no_plots,
+                announce=say,
+                bus_port=port,
+            )
     except runner.SimError as exc:
         print(f"loadcam demo: {exc}", file=sys.stderr)
         return 1
-    finally:
-        signal.signal(signal.SIGTERM, old)
     print(report.format_report(rep))
     print(report.format_legend(rep))
     print(report.describe_outputs(rep, cmd))

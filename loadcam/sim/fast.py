@@ -41,7 +41,7 @@ from loadcam.control.loop import ControlLoop, MemoryPorts
 from loadcam.control.recording import Recorder
 from loadcam.msp.client import client_from_config
 from loadcam.schema import Load
-from loadcam.sim import report, scenarios
+from loadcam.sim import logs, report, scenarios
 from loadcam.sim.fc import FcClock, SimFlightController, SimTransport
 from loadcam.sim.physics import swing_angles
 from loadcam.sim.runner import SimError, StatusLine, run_meta
@@ -79,8 +79,8 @@ def run_fast(
     )
     bus = MemoryPorts(loopback=("vehicle/pose",))
     captures: list[dict[str, Any]] = []
-    truth_log = report.CsvLog(out_dir / "truth.csv", report.TRUTH_COLUMNS)
-    track_log = report.CsvLog(out_dir / "track.csv", report.TRACK_COLUMNS)
+    truth_log = logs.CsvLog(out_dir / "truth.csv", logs.TRUTH_COLUMNS)
+    track_log = logs.CsvLog(out_dir / "track.csv", logs.TRACK_COLUMNS)
     world = World(cfg, fc, bus, truth_log=truth_log, capture_sink=captures.append)
     world.t0_ns = world.t_start_ns = T0_NS
     rng = np.random.default_rng(cfg.sim.seed + 1)

@@ -41,7 +41,7 @@ import yaml
 
 from loadcam.config import BusConfig, Config, to_dict
 from loadcam.output import command_prefix
-from loadcam.sim import report, scenarios
+from loadcam.sim import logs, report, scenarios
 from loadcam.sim import sitl as bf
 from loadcam.sim.bridge import start_bridge
 from loadcam.sim.physics import swing_magnitude
@@ -288,9 +288,9 @@ def run_scenario(
         sys.setswitchinterval(0.001)
         camera = RenderProcess(ccfg)
         opened.callback(camera.close)
-        truth_log = report.CsvLog(out_dir / "truth.csv", report.TRUTH_COLUMNS)
+        truth_log = logs.CsvLog(out_dir / "truth.csv", logs.TRUTH_COLUMNS)
         opened.callback(truth_log.close)
-        track_log = report.CsvLog(out_dir / "track.csv", report.TRACK_COLUMNS)
+        track_log = logs.CsvLog(out_dir / "track.csv", logs.TRACK_COLUMNS)
         opened.callback(track_log.close)
         world = World(
             ccfg,

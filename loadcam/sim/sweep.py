@@ -110,7 +110,7 @@ def axes_list(text: str) -> list[str]:
 
 
 def point_row(axis: str, value: float, rep: dict[str, Any]) -> dict[str, Any]:
-    """One row of the table from a run's report (``loadcam.sim.cli.run_many``)."""
+    """One row of the table from a run's report (``loadcam.sim.batch.run_many``)."""
     sc, comp = rep["scenarios"], rep["comparisons"]
     step, f8 = sc.get("step", {}), sc.get("figure8", {})
     # the identifier's estimate from the run without swing-free control (the load swings

@@ -51,7 +51,7 @@ from loadcam.config import Config
 from loadcam.gimbal import GimbalState, gimbal_for_mode
 from loadcam.gimbal import step as gimbal_step
 from loadcam.sim import physics as ph
-from loadcam.sim.report import CsvLog
+from loadcam.sim.logs import CsvLog
 from loadcam.sim.scenarios import NEAR_M, STILL_M_S, WaitUntil
 from loadcam.timing import now_ns
 from loadcam.types import Attitude

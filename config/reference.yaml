@@ -189,7 +189,7 @@ sim:
     yaw_torque_per_thrust_m: 0.016  # [0.0..0.2] rotor drag torque per newton of thrust (yaw authority)
     rate_damping_n_m_s: 0.0  # [0.0..1.0] aerodynamic damping of the body rates, N m per rad/s
     roll_pitch_rate_deg_s: 200.0  # [10.0..2000.0] firmware roll/pitch rate at full stick (linear curve)
-    pid_profile: "quad450"  # [default | quad450] PID profile in the generated config: Betaflight's defaults, or quad450 (yaw P 135, angle_p_gain 150: see loadcam/sim/sitl.py)
+    pid_profile: "quad450"  # [default | quad450] PID profile in the generated config: Betaflight's defaults, or quad450 (yaw P 135, angle_p_gain 100, angle_feedforward 0: see loadcam/sim/sitl.py)
 security:
   keys_dir: ""  # folder written by `loadcam keys` (CA, certificates, credentials)
   ground_listen: "tls/0.0.0.0:7448"  # the gateway's TLS endpoint for the ground laptop

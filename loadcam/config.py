@@ -556,7 +556,7 @@ class AirframeConfig:
         "quad450",
         choices=("default", "quad450"),
         doc="PID profile in the generated config: Betaflight's defaults, or quad450 "
-        "(yaw P 135, angle_p_gain 150: see loadcam/sim/sitl.py)",
+        "(yaw P 135, angle_p_gain 100, angle_feedforward 0: see loadcam/sim/sitl.py)",
     )
 
 

@@ -309,3 +309,20 @@ def test_closed_loop_step_flight(tmp_path: Path) -> None:
         "RC gaps > 100 ms:",
         (status.get("counters") or {}).get("rc_gaps_over_100ms", 0),
     )
+
+
+def test_angle_mode_step_response_of_the_generated_profile(tmp_path: Path) -> None:
+    """The quad450 profile flies the default airframe well damped (loadcam/sim/sitl.py has
+    the measured figures): a 10° roll step and back, the vehicle on a stand."""
+    from loadcam.sim import attitude
+
+    cfg = load_config(None)
+    plan = [attitude.StepSegment("roll", 10.0), attitude.StepSegment("roll", 0.0)]
+    fits, info = attitude.run_firmware(cfg, Path(BINARY), tmp_path / "sitl", plan)
+    print(attitude.table({"betaflight-sitl": fits}))
+    assert len(fits) == 2
+    for f in fits:
+        assert f.gain is not None and abs(f.gain - 1.0) < 0.05  # full stick = angle_limit
+        assert f.overshoot is not None and f.overshoot < 0.15
+        assert f.fit_zeta > 0.5
+    assert info["bridge"]["fdm_sent"] == info["bridge"]["steps"]

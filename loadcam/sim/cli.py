@@ -96,6 +96,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="sweep the step and figure-of-eight pairs over all or some of cable, error, "
         "mass, latency, fps, gust (loadcam/sim/sweep.py); writes OUT/sweep.csv, .md, .png",
     )
+    parser.add_argument(
+        "--attitude-response",
+        action="store_true",
+        help="fly no scenario: stick steps in ANGLE mode on the angle-mode model and, with "
+        "--fc betaflight-sitl, on the firmware; prints delay, rise, overshoot, settling and "
+        "a fitted second order for each (loadcam/sim/attitude.py)",
+    )
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument(
         "--recompute",
@@ -155,6 +162,8 @@ def run(args: argparse.Namespace) -> int:
             "--fc betaflight-sitl runs in real time only (the firmware keeps its own clock)"
         )
     out = Path(args.out)
+    if args.attitude_response:
+        return _attitude_response(args, cfg, out)
     if args.sweep:
         return _run_sweep(args, cfg, out)
     if not args.recompute:
@@ -198,6 +207,35 @@ def run(args: argparse.Namespace) -> int:
     print(report.format_report(rep))
     print(report.format_legend(rep))
     print(report.describe_outputs(rep, command_prefix()))
+    if args.report_json:
+        write_report_json(args.report_json, rep)
+    return 0
+
+
+def _attitude_response(args: argparse.Namespace, cfg: Config, out: Path) -> int:
+    from loadcam.sim import attitude
+    from loadcam.sim import sitl as bf
+
+    plan = attitude.default_plan()
+    rows = {"sim model": attitude.run_model(cfg, plan)}
+    info: dict[str, Any] = {}
+    if args.fc != "sim":
+        try:
+            binary = bf.find_binary(args.fc)
+            rows["betaflight-sitl"], info = attitude.run_firmware(
+                cfg, binary, out / "attitude-response" / "sitl", plan
+            )
+        except bf.SitlError as exc:
+            print(f"loadcam sim: {exc}", file=sys.stderr)
+            return 1
+    print(attitude.table(rows))
+    rep = {
+        "attitude_response": {
+            name: {"median": attitude.summary(fits), "steps": [dataclasses.asdict(f) for f in fits]}
+            for name, fits in rows.items()
+        },
+        **({"firmware_bridge": info.get("bridge")} if info else {}),
+    }
     if args.report_json:
         write_report_json(args.report_json, rep)
     return 0

@@ -416,11 +416,6 @@ def run_scenario(
         children.append(
             _spawn("control", ["control", "--config", str(cfg_path), "--fc", ccfg.fc.url], out_dir)
         )
-        if sitl_fc is not None:
-            # Its loop is the firmware's receiver: just below the bridge and the firmware
-            # (threads it starts from now on inherit the policy).
-            prio = max(0, cfg.sim.sitl_rt_priority - 1) if cfg.sim.sitl_rt_priority else 0
-            fc_meta["control_scheduling"] = bf.set_realtime(children[-1].proc.pid, prio)
         wait_for(
             lambda: track_log.rows > 0,
             READY_TIMEOUT_S,
@@ -434,6 +429,12 @@ def run_scenario(
             "starting",
         )
         if sitl_fc is not None:
+            # Its loop is the firmware's receiver: just below the bridge and the firmware,
+            # from now on (every thread). Not from its start: its imports, CPU-bound for a
+            # second or more, would use up the host's real-time budget
+            # (sched_rt_runtime_us) and the kernel would then throttle the bridge too.
+            prio = max(0, cfg.sim.sitl_rt_priority - 1) if cfg.sim.sitl_rt_priority else 0
+            fc_meta["control_scheduling"] = bf.set_realtime_threads(children[-1].proc.pid, prio)
             # Real firmware: RXLOSS clears ~0.5 s after the controller's RC starts; an arm
             # sent before that is refused and latched until the switch is toggled (1 s).
             wait_for(

@@ -159,19 +159,27 @@ def generated_cli(cfg: Any) -> list[str]:
 
 
 # PID profiles for the generated configuration. ``default`` keeps Betaflight's own (tuned
-# for a 5-inch racer: roll 45/80/30, yaw 45/80/0 P/I/D, angle_p_gain 50). On the default
-# airframe (0.84 kg, Izz 0.011 kg m², rotor torque 0.016 m per N), measured here:
-# * roll and pitch rate loops are well damped with them (loop gain ~57 /s by estimate);
-# * yaw is I-dominated (authority ~20x below a racer's): a ~1 Hz limit cycle of ±5° with
-#   ±0.15 motor swings. Yaw P 135 tracks a 36 deg/s step and settles without oscillation;
+# for a 5-inch racer: roll 45/80/30 P/I/D + feedforward 120, yaw 45/80/0, angle_p_gain 50,
+# angle_feedforward 50). On the default airframe (0.84 kg, Izz 0.011 kg m², rotor torque
+# 0.016 m per N), measured here (``loadcam sim --attitude-response --fc betaflight-sitl``,
+# stick steps of 10° in ANGLE mode, the vehicle on a stand, medians of 8 steps):
+# * yaw is I-dominated with Betaflight's yaw PID (authority ~20x below a racer's): a ~1 Hz
+#   limit cycle of ±5° with ±0.15 motor swings. Yaw P 135 tracks a 36 deg/s step and
+#   settles without oscillation;
 # * angle_p_gain 50 (5 deg/s per degree of angle error) is 3x slower than the attitude
-#   response loadcam's position and swing-free loops are tuned on (the angle-mode model's
-#   15 rad/s): the 1 m step grew a 0.6 s pitch oscillation and diverged. angle_p_gain 150
-#   flew it (peak swing 8.2°, residual 0.8°, settling 2.45 s).
-# ``quad450`` = both changes; everything else Betaflight's.
+#   response loadcam's position and swing-free loops are tuned on: the 1 m step grew a
+#   0.6 s pitch oscillation and diverged;
+# * angle_p_gain 150 (the first quad450): 46 % overshoot, fitted zeta 0.33 (omega 18.8 rad/s,
+#   delay 12 ms); the stick step's angle feedforward kicks the rate loop. With
+#   angle_feedforward 0: 19 % (zeta 0.48); also d 45 on roll/pitch: 19 %;
+# * angle_p_gain 100 with angle_feedforward 0: 2 % overshoot, rise 10-90 % 102 ms, 5 %
+#   settling 165 ms, fitted omega 23.4 rad/s, zeta 0.78, delay 30 ms (from the SET_RAW_RC
+#   write): well damped and faster than the simulator's angle-mode model (15 rad/s, 0.9).
+# ``quad450`` = yaw P 135, angle_p_gain 100, angle_feedforward 0; everything else
+# Betaflight's.
 PID_PROFILES: dict[str, dict[str, int]] = {
     "default": {},
-    "quad450": {"p_yaw": 135, "angle_p_gain": 150},
+    "quad450": {"p_yaw": 135, "angle_p_gain": 100, "angle_feedforward": 0},
 }
 
 
@@ -216,6 +224,7 @@ class LinkCounters:
     motor_packets: int = 0
     bad_motor_packets: int = 0
     max_fdm_gap_s: float = 0.0
+    max_fdm_gap_at_s: float = 0.0  # when it ended, seconds after the first FDM packet
     fdm_gaps_over_10ms: int = 0
     fdm_gaps_over_100ms: int = 0
 
@@ -228,6 +237,7 @@ class FdmLink:
         self.counters = LinkCounters()
         self.motors = (0.0, 0.0, 0.0, 0.0)
         self._last_fdm: float | None = None
+        self._first_fdm = 0.0
         self._rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # no SO_REUSEADDR: one owner
         try:
             self._rx.bind(("127.0.0.1", MOTOR_PORT))
@@ -270,9 +280,12 @@ class FdmLink:
         k = self.counters
         if self._last_fdm is not None:
             gap = now - self._last_fdm
-            k.max_fdm_gap_s = max(k.max_fdm_gap_s, gap)
+            if gap > k.max_fdm_gap_s:
+                k.max_fdm_gap_s, k.max_fdm_gap_at_s = gap, now - self._first_fdm
             k.fdm_gaps_over_10ms += gap > 0.010
             k.fdm_gaps_over_100ms += gap > 0.100
+        else:
+            self._first_fdm = now
         self._last_fdm = now
         with contextlib.suppress(OSError):
             # Constant timestamp: the firmware clock stays at 1x (module docstring).
@@ -549,6 +562,7 @@ def flight_summary(run_dir: Path) -> dict[str, Any] | None:
         "fdm_hz": r(link.get("fdm_hz")),
         "fdm_hz_min_1s": r(link.get("fdm_hz_min_1s"), 0),
         "max_fdm_gap_ms": r(1000 * link["max_fdm_gap_s"]) if "max_fdm_gap_s" in link else None,
+        "max_fdm_gap_at_s": r(link.get("max_fdm_gap_at_s"), 2),
         "fdm_gaps_over_10ms": link.get("fdm_gaps_over_10ms"),
         "fdm_gaps_over_100ms": link.get("fdm_gaps_over_100ms"),
         "motor_packets": link.get("motor_packets"),

@@ -22,6 +22,7 @@ the same form as the simulator's model, so its two parameters can be set from th
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -30,7 +31,12 @@ from typing import Any
 
 import numpy as np
 
+from loadcam.msp.client import MspClient
+from loadcam.msp.messages import RcCommand
 from loadcam.sim import physics as ph
+from loadcam.sim import sitl as bf
+from loadcam.sim.bridge import start_bridge
+from loadcam.sim.world import params_from_config
 
 HOLD_S = 1.5  # each setpoint is held this long
 AXES = ("roll", "pitch")
@@ -208,8 +214,6 @@ def _decimate(t: np.ndarray, y: np.ndarray, spacing_s: float) -> tuple[np.ndarra
 
 def run_model(cfg: Any, plan: list[StepSegment], hold_s: float = HOLD_S) -> list[StepFit]:
     """The plan on the simulator's angle-mode model (held in place, hover throttle)."""
-    from loadcam.sim.world import params_from_config
-
     params = params_from_config(cfg)
     dt = 1.0 / cfg.sim.physics_hz
     state = ph.initial_state(params, (0.0, 0.0, -2.0), hovering=True)
@@ -241,13 +245,6 @@ def run_firmware(
     cfg: Any, binary: Path, workdir: Path, plan: list[StepSegment], hold_s: float = HOLD_S
 ) -> tuple[list[StepFit], dict[str, Any]]:
     """The plan on the real firmware (module docstring); the fits and what ran."""
-    import dataclasses
-
-    from loadcam.msp.client import MspClient
-    from loadcam.msp.messages import RcCommand
-    from loadcam.sim import sitl as bf
-    from loadcam.sim.bridge import start_bridge
-
     hover = round(bf.hover_throttle_us(cfg))
     cfg = dataclasses.replace(
         cfg, control=dataclasses.replace(cfg.control, hover_throttle_us=hover)

@@ -27,6 +27,7 @@ studies; its report says which driver made it.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 from typing import Any
@@ -34,7 +35,8 @@ from typing import Any
 from loadcam.config import Config, ConfigError, load_config, replace_section
 from loadcam.errors import CliError
 from loadcam.output import command_prefix, write_report_json
-from loadcam.sim import report, runner, sweep
+from loadcam.sim import attitude, report, runner, sweep
+from loadcam.sim import sitl as bf
 from loadcam.sim.batch import build_report, interrupt_on_sigterm, run_many
 from loadcam.sim.scenarios import SCENARIOS
 
@@ -213,9 +215,6 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _attitude_response(args: argparse.Namespace, cfg: Config, out: Path) -> int:
-    from loadcam.sim import attitude
-    from loadcam.sim import sitl as bf
-
     plan = attitude.default_plan()
     rows = {"sim model": attitude.run_model(cfg, plan)}
     info: dict[str, Any] = {}

@@ -101,6 +101,7 @@ control:
   attitude_mismatch_s: 1.0  # [0.0..30.0] ... for longer than this
   swing_reference: "absolute"  # [absolute | equilibrium] damp the whole swing angle, or the swing about the lean the path's acceleration needs (trajectories)
   swing_shaper: "zvd"  # [none | zv | zvd] input shaping of setpoint steps and trajectories in the swing-free modes
+  swing_shaper_min_cable_m: 1.0  # [0.0..20.0] the shaper is built for a cable at least this long: a shorter one gets the longer shaper, which smooths a trajectory more (less lean, more tracking error); 0 = always the cable's own
   adapt_cable: false  # the swing gains follow the cable length identified in flight
   cable_warn_fraction: 0.1  # [0.01..1.0] warn (flag cable_mismatch) when the identified length is this far from load.cable_length_m
   load_timeout_s: null  # [0.001..5.0] load stale after; null = 3 camera frames

@@ -365,6 +365,14 @@ class ControlConfig:
         choices=("none", "zv", "zvd"),
         doc="input shaping of setpoint steps and trajectories in the swing-free modes",
     )
+    swing_shaper_min_cable_m: float = key(
+        1.0,
+        lo=0.0,
+        hi=20.0,
+        doc="the shaper is built for a cable at least this long: a shorter one gets the "
+        "longer shaper, which smooths a trajectory more (less lean, more tracking error); "
+        "0 = always the cable's own",
+    )
     adapt_cable: bool = key(
         False, doc="the swing gains follow the cable length identified in flight"
     )

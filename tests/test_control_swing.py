@@ -324,3 +324,23 @@ def test_filter_mass_ratio_effective_length():
     p = params(load={"mass_kg": 0.126})
     assert p.mass_ratio == pytest.approx(0.126 / (0.84 - 0.126))
     assert p.omega == pytest.approx(math.sqrt(G * (1 + p.mass_ratio) / 1.0))
+
+
+def test_a_short_cable_gets_the_shaper_of_the_minimum_cable():
+    """swing_shaper_min_cable_m (1 m): a 0.5 m cable's shaper is the 1 m one (the same
+    closed-loop damping), so it spans the 1 m pendulum's period; 0 gives its own."""
+    short = swing.SwingParams.from_config(from_dict(Config, {}), 0.5)
+    one = swing.SwingParams.from_config(from_dict(Config, {}), 1.0)
+    own = swing.SwingParams.from_config(
+        from_dict(Config, {"control": {"swing_shaper_min_cable_m": 0.0}}), 0.5
+    )
+
+    def flat(impulses):
+        return [v for pair in impulses for v in pair]
+
+    w1 = math.sqrt(G * (1 + one.mass_ratio) / 1.0)
+    want = flat(swing.shaper_impulses("zvd", w1, short.damping_ratio))
+    assert flat(swing.shaper_of(short)) == pytest.approx(want)
+    assert swing.shaper_of(own)[-1][0] < 0.75 * swing.shaper_of(short)[-1][0]
+    want = flat(swing.shaper_impulses("zvd", w1, one.damping_ratio))
+    assert flat(swing.shaper_of(one)) == pytest.approx(want)

@@ -78,6 +78,7 @@ class SwingParams:
     reference: str = "absolute"  # damp the whole angle, or about the path's "equilibrium"
     shaper: str = "none"  # "none" | "zv" | "zvd": setpoint changes and trajectories
     damping_ratio: float = 0.0  # accel law: the pendulum mode's closed-loop damping
+    shaper_min_cable_m: float = 0.0  # the shaper is built for at least this cable
 
     @property
     def effective_length_m(self) -> float:
@@ -134,6 +135,7 @@ class SwingParams:
             reference=c.swing_reference,
             shaper=c.swing_shaper,
             damping_ratio=acc.zeta_pendulum,
+            shaper_min_cable_m=c.swing_shaper_min_cable_m,
         )
 
 
@@ -506,10 +508,14 @@ def shaper_impulses(kind: str, omega: float, zeta: float) -> tuple[tuple[float, 
 
 def shaper_of(p: SwingParams) -> tuple[tuple[float, float], ...]:
     """The shaper for the mode the setpoint excites: the pendulum under the damping law
-    (accel: its closed-loop frequency and damping), else the free pendulum."""
+    (accel: its closed-loop frequency and damping), else the free pendulum — for a cable
+    of at least ``shaper_min_cable_m``: a short cable's shaper is too short to smooth a
+    trajectory, whose lean then dominates the swing (docs/control.md)."""
+    length = max(p.cable_length_m, p.shaper_min_cable_m)
+    omega = math.sqrt(G * (1.0 + p.mass_ratio) / length)
     if p.law == "accel" and p.damping_ratio > 0:
-        return shaper_impulses(p.shaper, p.omega, p.damping_ratio)
-    return shaper_impulses(p.shaper, p.omega, 0.0)
+        return shaper_impulses(p.shaper, omega, p.damping_ratio)
+    return shaper_impulses(p.shaper, omega, 0.0)
 
 
 def shaped_fraction(impulses: tuple[tuple[float, float], ...], t_s: float) -> float:

@@ -163,7 +163,6 @@ class ControllerState:
     load_seen: tuple[int, int] | None = None  # (seq, rx_ns) of the last load message
     load_valid_ns: int | None = None  # rx time of the last valid load
     load_angles: tuple[float, float] | None = None  # raw, for swing_estimator: none
-    load_capture_ns: int = 0
     failsafe_since_ns: int = 0
     failsafe_cause: str = ""
     last_cmd: AttitudeCommand | None = None
@@ -680,7 +679,7 @@ def _take_load(
         # not this host's clock, or nonsense: use the arrival time, and count it
         w.rejects.append("load_clock")
         t_cap = load.rx_ns
-    st = _with(st, load_valid_ns=load.rx_ns, load_angles=angles, load_capture_ns=t_cap)
+    st = _with(st, load_valid_ns=load.rx_ns, load_angles=angles)
     reason = None
     if sp.estimator == "kalman":
         flt, reason = swing.measure(st.swing_filter, t_cap, angles[0], angles[1], sp)

@@ -33,6 +33,10 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from loadcam.bus.security import KeySet, SecurityError, gateway_data
+from loadcam.bus.session import BusError, build_config
+from loadcam.capture import open_source
+from loadcam.capture.base import SourceError
 from loadcam.config import (
     CameraConfig,
     Config,
@@ -42,7 +46,15 @@ from loadcam.config import (
     read_text_file,
 )
 from loadcam.errors import CliError
-from loadcam.msp import fcsettings
+from loadcam.msp import (
+    MspClient,
+    MspError,
+    MspErrorReply,
+    RcCommand,
+    attitude_from_msp,
+    fcsettings,
+    parse_url,
+)
 
 LEVELS = ("OK", "WARN", "FAIL")
 # Stick values of the receiver probe: distinct, so a permuted channel order is recognisable;
@@ -204,8 +216,6 @@ def check_calibration(cam: CameraConfig) -> list[Check]:
 
 def _first_frame(spec: str, cfg: Config, timeout_s: float) -> tuple[Any, str]:
     """The first frame of a source (or None) and the reason when there is none."""
-    from loadcam.capture import open_source
-    from loadcam.capture.base import SourceError
 
     errors: list[str] = []
     try:
@@ -289,7 +299,6 @@ def _fc_rcmap(rcmap: str, sent: tuple[int, ...], seen: tuple[int, ...]) -> str:
 
 
 def _probe_receiver(client: Any, rcmap: str) -> Check:
-    from loadcam.msp import MspError, RcCommand
 
     roll, pitch, yaw, thr = PROBE_RC_US
     cmd = RcCommand(roll=roll, pitch=pitch, yaw=yaw, throttle=thr, aux=(1000, 1000, 1000, 1000))
@@ -338,7 +347,6 @@ def _fc_settings(client: Any, cfg: Config) -> list[Check]:
 
 
 def check_fc(url: str, cfg: Config, timeout_s: float = 1.0) -> list[Check]:
-    from loadcam.msp import MspClient, MspError, MspErrorReply, attitude_from_msp, parse_url
 
     try:
         parse_url(url)
@@ -543,7 +551,6 @@ def _connect_checks(ep: str, host: str, port: int) -> list[Check]:
 
 
 def check_bus(cfg: Config) -> list[Check]:
-    from loadcam.bus.session import BusError, build_config
 
     out: list[Check] = []
     try:
@@ -591,7 +598,6 @@ def _cert_expiry_check(path: Path, name: str) -> Check | None:
 
 
 def check_security(cfg: Config) -> list[Check]:
-    from loadcam.bus.security import KeySet, SecurityError, gateway_data
 
     sec = cfg.security
     if not sec.keys_dir:

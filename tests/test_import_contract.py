@@ -31,8 +31,9 @@ IMPURE_EXCEPTIONS = {
     ("loadcam.geometry.calibrate", "cv2"),
 }
 # Imports of loadcam modules inside functions (they hide the dependency graph): allowed
-# for optional heavy dependencies only; this many remain and the number may only fall.
-MAX_FUNCTION_LEVEL = 39  # (importing module, imported module) pairs
+# for heavy modules a command may not need: a frame source's module when that source is
+# opened (capture.open_source), the renderers, MuJoCo. The number may only fall.
+MAX_FUNCTION_LEVEL = 6  # (importing module, imported module) pairs
 
 
 def _modules() -> dict[str, Path]:

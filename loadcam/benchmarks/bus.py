@@ -36,7 +36,14 @@ import msgspec
 
 from loadcam.benchmarks import recording
 from loadcam.bus import topics
+from loadcam.bus.session import Bus, open_session
+from loadcam.capture import open_source
+from loadcam.config import BusConfig, load_config
 from loadcam.schema import Load
+from loadcam.timing import RateKeeper, now_ns
+from loadcam.track.pipeline import Tracker
+from loadcam.track.service import TrackService, percentile
+from loadcam.types import Frame
 
 RATE_HZ = 200.0
 WARMUP = 20  # first messages of each kind, not measured
@@ -59,7 +66,6 @@ def _free_port() -> int:
 
 
 def _pct(values: list[float], q: float) -> float | None:
-    from loadcam.track.service import percentile
 
     return percentile(values, q)
 
@@ -70,10 +76,6 @@ def _pct(values: list[float], q: float) -> float | None:
 def _subscriber(connect: str, vehicle: str, raw_n: int, load_n: int, timeout_s: float) -> int:
     """Receive ``raw_n`` raw samples and ``load_n`` load messages; print what arrived."""
     import zenoh
-
-    from loadcam.bus.session import Bus, open_session
-    from loadcam.config import BusConfig
-    from loadcam.timing import now_ns
 
     bus = Bus(open_session(BusConfig(listen=[], connect=[connect])), vehicle)
     raw: list[tuple[int, int, int]] = []  # (t_in, detect_ns, t_rx)
@@ -110,8 +112,6 @@ def _subscriber(connect: str, vehicle: str, raw_n: int, load_n: int, timeout_s: 
 
 
 def _frames(n_distinct: int) -> list[Any]:
-    from loadcam.capture import open_source
-    from loadcam.config import load_config
 
     swing = recording("swing")
     cfg = load_config(swing / "config.yaml")
@@ -126,12 +126,6 @@ def _frames(n_distinct: int) -> list[Any]:
 
 
 def run(quick: bool = False) -> dict[str, Any]:
-    from loadcam.bus.session import Bus, open_session
-    from loadcam.config import BusConfig, load_config
-    from loadcam.timing import RateKeeper, now_ns
-    from loadcam.track.pipeline import Tracker
-    from loadcam.track.service import TrackService
-    from loadcam.types import Frame
 
     n = 400 if quick else 2000
     n_raw = 300 if quick else 1000

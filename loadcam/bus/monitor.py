@@ -40,8 +40,10 @@ from loadcam.bus.ground import (
     read_record,
     record_line,
 )
-from loadcam.bus.session import Received
+from loadcam.bus.session import Received, add_bus_arguments, config_from_args, open_bus
+from loadcam.config import load_config
 from loadcam.errors import CliError
+from loadcam.timing import now_ns
 
 STALE_AFTER_S = topics.TOPICS["status"].stale_after_s()  # 3 status periods
 CLEAR = "\x1b[H\x1b[2J"
@@ -219,7 +221,6 @@ def replay(path: Path, out: IO[str] = sys.stdout, *, json_lines: bool = False) -
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from loadcam.bus.session import add_bus_arguments
 
     parser.add_argument("--config", metavar="FILE", help="config with the bus section (ground)")
     parser.add_argument("--json", action="store_true", help="one JSON line per message")
@@ -233,16 +234,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _iter_live(q: Any, end_ns: int | None) -> Iterable[Received | None]:
     """Messages from the queue, with None every 0.1 s of silence (time to redraw)."""
-    from loadcam.timing import now_ns
 
     while end_ns is None or now_ns() < end_ns:
         yield q.get(0.1)
 
 
 def run(args: argparse.Namespace) -> int:
-    from loadcam.bus.session import config_from_args, open_bus
-    from loadcam.config import load_config
-    from loadcam.timing import now_ns
 
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise CliError(f"--duration must be > 0 seconds, got {args.duration}")

@@ -10,9 +10,8 @@ Specs: ``camera:N`` or ``camera:/dev/videoN`` (live V4L2 camera), ``video:PATH``
 from __future__ import annotations
 
 import importlib
-from urllib.parse import parse_qs
 
-from loadcam.capture.base import ErrorSink, FrameSource, SourceError, _stderr
+from loadcam.capture.base import ErrorSink, FrameSource, SourceError, _stderr, parse_query
 from loadcam.config import Config
 
 SPEC_FORMS = (
@@ -23,18 +22,6 @@ SPEC_FORMS = (
     "sim[?frames=N&seed=S&fast=1]",
     "zenoh:KEY",
 )
-
-
-def parse_query(text: str, allowed: tuple[str, ...], spec: str) -> dict[str, str]:
-    """``a=1&b=2`` -> {"a": "1", "b": "2"}; unknown names raise SourceError."""
-    out: dict[str, str] = {}
-    for name, values in parse_qs(text, keep_blank_values=True).items():
-        if name not in allowed:
-            raise SourceError(
-                f"{spec}: unknown option {name!r} (allowed: {', '.join(allowed) or 'none'})"
-            )
-        out[name] = values[-1]
-    return out
 
 
 def open_source(spec: str, cfg: Config, *, on_error: ErrorSink | None = _stderr) -> FrameSource:

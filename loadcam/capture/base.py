@@ -22,6 +22,7 @@ from collections import Counter
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
+from urllib.parse import parse_qs
 
 from loadcam.types import Frame
 
@@ -95,3 +96,15 @@ class FrameSource:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def parse_query(text: str, allowed: tuple[str, ...], spec: str) -> dict[str, str]:
+    """``a=1&b=2`` -> {"a": "1", "b": "2"}; unknown names raise SourceError."""
+    out: dict[str, str] = {}
+    for name, values in parse_qs(text, keep_blank_values=True).items():
+        if name not in allowed:
+            raise SourceError(
+                f"{spec}: unknown option {name!r} (allowed: {', '.join(allowed) or 'none'})"
+            )
+        out[name] = values[-1]
+    return out

@@ -29,7 +29,7 @@ import numpy as np
 import zenoh
 
 from loadcam.bus.session import Bus, open_session
-from loadcam.capture.base import ErrorSink, FrameSource, SourceError, _stderr
+from loadcam.capture.base import ErrorSink, FrameSource, SourceError, _stderr, parse_query
 from loadcam.config import Config
 from loadcam.timing import now_ns
 from loadcam.types import Attitude, Frame
@@ -212,8 +212,6 @@ def open_zenoh_source(
     """``zenoh:KEY[?idle_s=S]`` (``key`` is what follows ``zenoh:``). With ``bus``, the source
     subscribes on that session (the tracker's own); otherwise it opens one from ``cfg.bus``
     and closes it with the source."""
-    from loadcam.capture import parse_query
-
     key_expr, _, query = key.partition("?")
     options = parse_query(query, ("idle_s",), f"zenoh:{key}")
     idle_s: float | None = None

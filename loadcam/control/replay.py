@@ -17,8 +17,10 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from loadcam import plot
 from loadcam.control.blackbox import Log, LogError, number, read_log
 from loadcam.errors import CliError
+from loadcam.plot import PlotError
 
 MAX_GAP_S = 0.5  # a longer gap between rows (a restart) does not count as time in a mode
 
@@ -184,7 +186,6 @@ SP_EAST = "setpoint east (ref + swing offset)"
 
 
 def plot_log(rows: list[dict[str, str]], path: str | Path, title: str = "") -> Path:
-    from loadcam import plot
 
     t0 = number(rows[0], "t_ns")
     t = [(number(r, "t_ns") - t0) / 1e9 for r in rows]
@@ -244,7 +245,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from loadcam.plot import PlotError
 
     logs: list[Log] = []
     for name in args.logs:

@@ -32,7 +32,9 @@ from typing import Any
 
 import numpy as np
 
+from loadcam.config import load_config, replace_section
 from loadcam.control.blackbox import LogError, number, read_log
+from loadcam.errors import CliError
 from loadcam.estimate import esn, pendulum
 from loadcam.estimate import features as ft
 from loadcam.estimate.model import OUTPUTS, SwingModel, Vehicle, save
@@ -317,8 +319,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from loadcam.cli import CliError
-    from loadcam.config import load_config, replace_section
 
     if not 10 <= args.reservoir <= 2000:
         raise CliError(f"--reservoir must be in 10..2000, got {args.reservoir}")

@@ -20,6 +20,7 @@ import time
 from collections.abc import Callable
 from typing import Any, TypeVar
 
+from loadcam.config import load_config
 from loadcam.errors import CliError
 from loadcam.msp.client import MspClient, client_from_config
 from loadcam.msp.errors import MspDecodeError, MspError, MspErrorReply, MspLinkDown, MspTimeout
@@ -88,7 +89,6 @@ def _status_text(status: Status | None) -> str:
 
 
 def _open(args: argparse.Namespace) -> MspClient:
-    from loadcam.config import load_config
 
     config = load_config(args.config)
     url = args.fc or config.fc.url

@@ -42,11 +42,14 @@ from loadcam.control.recording import Recorder
 from loadcam.msp.client import client_from_config
 from loadcam.schema import Load
 from loadcam.sim import logs, report, scenarios
+from loadcam.sim.camera import make_renderer
 from loadcam.sim.fc import FcClock, SimFlightController, SimTransport
 from loadcam.sim.physics import swing_angles
 from loadcam.sim.runner import SimError, StatusLine, run_meta
 from loadcam.sim.scenarios import Scenario
 from loadcam.sim.world import World
+from loadcam.track.pipeline import Tracker
+from loadcam.types import Frame
 
 T0_NS = 1_000_000_000_000  # simulated CLOCK_MONOTONIC at t = 0 (any positive origin)
 MODEL_NOISE_RAD = math.radians(0.3)
@@ -87,9 +90,6 @@ def run_fast(
     latency_ns = round(cfg.camera.latency_ms * 1e6)
     render = tracker = None
     if vision == "render":
-        from loadcam.sim.camera import make_renderer
-        from loadcam.track.pipeline import Tracker
-
         render = make_renderer(cfg)
         tracker = Tracker(cfg, live=True)
 
@@ -122,8 +122,6 @@ def run_fast(
     def see(req: dict[str, Any]) -> Load:
         """What the tracker publishes for one capture."""
         if tracker is not None and render is not None:
-            from loadcam.types import Frame
-
             frame = Frame(
                 render(req),
                 req["seq"],

@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from loadcam import plot
 from loadcam.estimate.pendulum import vector_from_angles
 from loadcam.sim.logs import read_log
 
@@ -727,13 +728,11 @@ def camera_off_lines(camera_off: Mapping[str, Any]) -> list[str]:
 
 
 def _pyplot() -> Any:
-    from loadcam import plot  # the shared helpers: Agg backend, PlotError when missing
 
     return plot.pyplot()
 
 
 def _save(fig: Any, path: Path) -> Path:
-    from loadcam import plot
 
     return plot.save(fig, path, dpi=90)
 

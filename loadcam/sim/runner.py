@@ -39,11 +39,14 @@ from typing import IO, Any
 
 import yaml
 
+from loadcam.bus.session import Bus, open_session
 from loadcam.config import BusConfig, Config, to_dict
 from loadcam.output import command_prefix
 from loadcam.sim import logs, report, scenarios
 from loadcam.sim import sitl as bf
 from loadcam.sim.bridge import start_bridge
+from loadcam.sim.camera import RenderProcess
+from loadcam.sim.fc import SimFlightController
 from loadcam.sim.physics import swing_magnitude
 from loadcam.sim.scenarios import Scenario
 from loadcam.sim.world import World
@@ -224,9 +227,6 @@ def run_scenario(
     ``sim`` flies loadcam's simulated FC (angle-mode model); ``betaflight-sitl[:PATH]``
     the real firmware (:mod:`loadcam.sim.sitl`). ``bus_port``: the simulator's Zenoh
     listener (default: a free port), so one monitor follows runs."""
-    from loadcam.bus.session import Bus, open_session
-    from loadcam.sim.camera import RenderProcess
-    from loadcam.sim.fc import SimFlightController
 
     out_dir.mkdir(parents=True, exist_ok=True)
     status = status or StatusLine()

@@ -28,6 +28,8 @@ from collections.abc import Callable, Generator
 from dataclasses import dataclass, field
 from typing import Any
 
+from loadcam.control import trajectory as tj
+
 KINDS = ("step", "push", "circle", "figure8")
 ARM_TIMEOUT_S = 8.0
 TAKEOFF_TIMEOUT_S = 8.0  # per attempt
@@ -271,7 +273,6 @@ def trajectory_reference(
     """The trajectory's reference against simulated time as the controller's trajectory
     functions define it (``loadcam.control.trajectory``, lead-in included, started at
     ``t_start``) and its centre, placed so the trajectory begins at ``start``."""
-    from loadcam.control import trajectory as tj
 
     offset = s.size_m if s.kind == "circle" else s.size_m * math.sqrt(2.0)
     center = (start[0] - offset, start[1], start[2])

@@ -21,6 +21,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import IO
 
+from loadcam.bus.session import add_bus_arguments, config_from_args
 from loadcam.bus.topics import encode
 from loadcam.capture import SPEC_FORMS, FrameSource, SourceError, open_source
 from loadcam.config import Config, load_config, replace_section
@@ -28,6 +29,7 @@ from loadcam.errors import CliError
 from loadcam.schema import Load
 from loadcam.timing import now_ns
 from loadcam.track.pipeline import Tracker
+from loadcam.track.service import open_bus_source, run_on_bus
 
 Sink = Callable[[Load], None]
 
@@ -58,7 +60,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "after its first frame a camera is reopened for ever. Overrides "
         "capture.first_frame_timeout_s (default 10; 0 = keep trying, never stop by itself)",
     )
-    from loadcam.bus.session import add_bus_arguments
 
     add_bus_arguments(parser)
 
@@ -172,12 +173,10 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"--wait must be >= 0 seconds, got {args.wait}")
     base = _with_wait(load_config(args.config) if args.config else Config(), args.wait)
     bus = None
-    from loadcam.bus.session import config_from_args
 
     try:
         if not args.no_bus and args.source.startswith("zenoh:"):
             # One Zenoh session for the frames in and the messages out.
-            from loadcam.track.service import open_bus_source
 
             bus, source = open_bus_source(args.source, config_from_args(base, args))
         else:
@@ -201,8 +200,6 @@ def run(args: argparse.Namespace) -> int:
             if args.no_bus:
                 run_loop(source, tracker, sinks, max_frames=args.max_frames, progress=progress)
             else:
-                from loadcam.track.service import run_on_bus
-
                 run_on_bus(
                     config_from_args(cfg, args),
                     source,

@@ -47,8 +47,10 @@ import zenoh
 
 from loadcam import watchdog
 from loadcam.bus import topics
-from loadcam.bus.session import Bus, Received
+from loadcam.bus.session import Bus, Received, open_bus
+from loadcam.capture.zenoh_source import open_zenoh_source
 from loadcam.config import Config, ConfigError, DetectConfig, replace_section, to_dict
+from loadcam.detect import threshold
 from loadcam.schema import Load, Status, VehicleAttitude
 from loadcam.timing import now_ns
 from loadcam.track.pipeline import Tracker
@@ -155,7 +157,6 @@ def render_preview(
 ) -> bytes:
     """A small JPEG of ``image`` with the HSV mask outline (yellow) and the detection
     (green circle and cross when valid) drawn on it."""
-    from loadcam.detect import threshold
 
     h, w = image.shape[:2]
     scale = width / float(w)
@@ -599,8 +600,6 @@ class TrackService(TrackLoop):
 def open_bus_source(spec: str, cfg: Config) -> tuple[Bus, Any]:
     """For ``zenoh:KEY``: the tracker's bus and a frame source subscribed on it (one
     session for the whole process)."""
-    from loadcam.bus.session import open_bus
-    from loadcam.capture.zenoh_source import open_zenoh_source
 
     bus = open_bus(cfg)
     try:
@@ -625,8 +624,6 @@ def run_on_bus(
     exit 0), close it. Returns the frame count."""
     import signal
     import sys
-
-    from loadcam.bus.session import open_bus
 
     if bus is None:
         bus = open_bus(cfg)

@@ -19,23 +19,15 @@ reports no estimate and is restarted by the next measurement. A *stale stream* (
 message at all for ``stream_timeout_s``, 3 frame periods: the tracker is gone) is never
 bridged: the controller drops the estimate at once (:mod:`loadcam.control.step`).
 
-Swing damping: the setpoint moves by ``k_psl (load - vehicle)`` (eq 7.34; added to the
+Swing damping, ``swing_law: accel`` (the default): feedback of the filtered swing on the
+acceleration command, its gains placed on the vehicle + pendulum model
+(:func:`accel_gains`). ``swing_law: offset``: the setpoint moves by ``k_psl (load -
+vehicle)`` (eq 7.34; added to the
 trajectory in eq 7.35), here with a lead on the rate, ``k_psl L (sin angle + tau rate)``,
 low-pass filtered (``swing_filter_s``) and limited in magnitude (``swing_max_offset_m``).
-Defaults scale with the cable through the ratio of the pendulum frequency
-``omega = sqrt(g/L)`` to the position loop's bandwidth ``omega_n = sqrt(kp_xy)``:
-
-* the rate term is a fixed lead in the position loop's time: ``k_psl tau = 1.4 / omega_n``
-  (``tau = 0`` = auto), i.e. the setpoint goes to where the load's motion relative to the
-  vehicle (``L rate``) carries it in 1.4 / omega_n (1.14 s at kp_xy 1.5), whatever L is;
-* the angle term ``k_psl`` (``swing_gain``, 2.0) acts in full while the loop can follow the
-  pendulum (``omega <= 2.6 omega_n``: L >= 0.98 m at kp_xy 1.5) and falls as
-  ``(2.6 omega_n / omega)^4`` beyond (0.27 at L = 0.5 m): there the loop's lag at the
-  pendulum frequency passes 180 deg and the angle term feeds the swing instead of damping it;
-* offset limit ``1.0 L``.
-
-Tuned in the simulator (``loadcam sim --fast``: step and figure-of-eight at 0.5, 1 and 2 m,
-vision in the loop); the linear model (:mod:`loadcam.control.model`) shows the same trends.
+The defaults scale with the cable length (a rate lead fixed in the position loop's time,
+the angle gain rolled off for short cables, offset limit 1.0 L; :func:`scaled_gains`); the
+rule and how it was found are in docs/control.md, "The offset law".
 """
 
 from __future__ import annotations

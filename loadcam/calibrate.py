@@ -1,4 +1,4 @@
-"""``loadcam calibrate``: the command around :mod:`loadcam.geometry.calibrate`.
+"""``loadcam calibrate``: the command around :mod:`loadcam.detect.calibrate`.
 
     loadcam calibrate --images DIR --board 9x6 --square-m 0.025 [--out FILE] [--config FILE]
 
@@ -19,8 +19,7 @@ from pathlib import Path
 import yaml
 
 from loadcam.config import Config, ConfigError, load_config
-from loadcam.errors import CliError
-from loadcam.geometry.calibrate import (
+from loadcam.detect.calibrate import (
     IMAGE_SUFFIXES,
     MIN_IMAGES_DEFAULT,
     Board,
@@ -32,6 +31,7 @@ from loadcam.geometry.calibrate import (
     parse_board,
     read_images,
 )
+from loadcam.errors import CliError
 from loadcam.yamledit import write_config_keys
 
 

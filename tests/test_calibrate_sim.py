@@ -17,7 +17,7 @@ import pytest
 import yaml
 
 from loadcam.config import load_config
-from loadcam.geometry.calibrate import (
+from loadcam.detect.calibrate import (
     Board,
     CalibrationError,
     calibrate_images,

@@ -25,11 +25,8 @@ IMPURE = {"cv2", "zenoh", "serial", "argparse", "yaml"}
 COMMAND_IMPORTS: set[tuple[str, str]] = set()
 # Package-level cycles still to break (package = loadcam.<first part>).
 CYCLES: set[tuple[str, str]] = set()
-# Pure modules that still import an impure package: engineer ux is moving the command
-# line and YAML out of geometry/calibrate.py (issue 14 item 3).
-IMPURE_EXCEPTIONS = {
-    ("loadcam.geometry.calibrate", "cv2"),
-}
+# Pure modules that still import an impure package.
+IMPURE_EXCEPTIONS: set[tuple[str, str]] = set()
 # Imports of loadcam modules inside functions (they hide the dependency graph): allowed
 # for heavy modules a command may not need: a frame source's module when that source is
 # opened (capture.open_source), the renderers, MuJoCo. The number may only fall.

@@ -1,7 +1,7 @@
 """Geometry: rotations, camera models, mounting and pixel <-> load vector (no cv2 here).
 
 Frames (docs/design.md §2): NED earth, FRD body, OpenCV camera (x right, y down, z optical axis).
-``calibrate`` (the ``loadcam calibrate`` command) lives beside these and is not imported here.
+Camera calibration from chessboard images needs OpenCV, so it is :mod:`loadcam.detect.calibrate`.
 """
 
 from loadcam.geometry.camera import (

@@ -1,5 +1,6 @@
-"""Pinhole intrinsics and distortion from chessboard images (the maths of ``loadcam
-calibrate``; the command, its flags and the YAML it writes are in :mod:`loadcam.calibrate`).
+"""Pinhole intrinsics and distortion from chessboard images, with OpenCV (the maths of
+``loadcam calibrate``; the command, its flags and the YAML it writes are in
+:mod:`loadcam.calibrate`).
 
 Image frame: pixel ``(u, v)``, u right, v down, origin at the centre of the top-left pixel
 (OpenCV's convention, docs/design.md §2). The board frame is the chessboard plane: x along the

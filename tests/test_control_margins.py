@@ -14,7 +14,7 @@ from loadcam.control import margins as mg
 from loadcam.control import swing
 
 MU = 0.126 / (0.714 - 0.126)
-FIRMWARE = mg.AttitudeModel(17.0, 0.25, 0.035)  # Betaflight SITL, identified (control.md)
+FIRMWARE = mg.AttitudeModel(17.0, 0.25, 0.035)  # the first SITL profile, identified (control.md)
 SIMULATOR = mg.AttitudeModel(15.0, 0.9, 0.0)
 
 
@@ -101,3 +101,20 @@ def test_config_places_the_gains_on_the_fc_attitude_model():
     assert (p.k_angle, p.k_rate) == pytest.approx((ka, kr))
     ideal = swing.SwingParams.from_config(from_dict(Config, {}), 1.0)
     assert abs(ideal.k_angle - p.k_angle) > 0.5  # the attitude model changes the design
+
+
+def test_the_margins_tool_prints_one_row_per_length_and_response(capsys):
+    from loadcam.tools import margins as tool
+
+    assert tool.main(["--fc", "24,0.77,0.032", "--fc", "17,0.25,0.035", "--lengths", "0.5,2"]) == 0
+    rows = [
+        r
+        for r in capsys.readouterr().out.splitlines()
+        if r.startswith("| 0.5 m") or r.startswith("| 2 m")
+    ]
+    assert len(rows) == 4 and all("ms |" in r for r in rows)
+    slow = mg.AttitudeModel(3.0, 0.3, 0.3)  # far too slow and late for the swing gains
+    cfg = from_dict(Config, {})
+    assert "unstable" in tool.rows(cfg, {"slow": slow}, [0.5])[-1]
+    with pytest.raises(SystemExit, match="W,Z,D"):
+        tool.main(["--fc", "fast"])

@@ -7,7 +7,7 @@ accel law's gains as the controller builds them, flown on each attitude response
 Each ``--fc W,Z,D`` is an angle-mode response (natural frequency rad/s, damping ratio,
 delay s); without one: the simulator's model (``sim.attitude_*``, half a control period
 of delay) and the
-Betaflight SITL response identified in docs/control.md. One markdown row per cable length
+Betaflight SITL responses measured in docs/control.md. One markdown row per cable length
 and response: the least damped mode, the loop-gain margin, the delay margin.
 """
 
@@ -20,7 +20,11 @@ from loadcam.config import load_config
 from loadcam.control import margins as mg
 from loadcam.control.swing import SwingParams, mass_ratio
 
-FIRMWARE = mg.AttitudeModel(17.0, 0.25, 0.035)  # Betaflight SITL (docs/control.md)
+# Betaflight SITL's ANGLE-mode response (docs/control.md): with the quad450 profile
+# (angle_p_gain 100, angle_feedforward 0; `loadcam sim --attitude-response`), and with the
+# first profile (angle_p_gain 150, angle_feedforward 50), identified from a flight log
+FIRMWARE = mg.AttitudeModel(24.0, 0.77, 0.032)
+FIRMWARE_FIRST = mg.AttitudeModel(17.0, 0.25, 0.035)
 
 
 def _model(text: str) -> mg.AttitudeModel:
@@ -80,6 +84,7 @@ def main(argv: list[str] | None = None) -> int:
                 s.attitude_omega_rad_s, s.attitude_damping, 0.5 / cfg.control.rate_hz
             ),
             "Betaflight SITL": FIRMWARE,
+            "Betaflight SITL, first profile": FIRMWARE_FIRST,
         }
     lengths = [float(v) for v in args.lengths.split(",")]
     print("\n".join(rows(cfg, models, lengths)))

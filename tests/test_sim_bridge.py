@@ -3,8 +3,9 @@ the test plays the firmware on the real UDP ports (it receives the FDM packets o
 sends motor outputs to 9002), the bridge runs as its own OS process, its states come back
 through the shared-memory ring, and a World follows it publishing over real Zenoh.
 
-The firmware's ports are fixed (one SITL per host): when another run holds them these
-tests skip with that reason. No wall-clock assertions: rates are printed, counts compared.
+The firmware's ports are fixed (one SITL per host); these tests point the bridge at free
+ports instead, so they never meet a real SITL run on the same host. No wall-clock
+assertions: rates are printed, counts compared.
 """
 
 from __future__ import annotations
@@ -36,15 +37,17 @@ def _cfg(priority: int = 0) -> Config:
     return dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, sitl_rt_priority=priority))
 
 
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
 @pytest.fixture
 def fdm_port() -> Iterator[socket.socket]:
-    """UDP 9003 bound here (where the firmware would listen), or skip."""
+    """Where the firmware would listen for FDM packets: a free UDP port bound here."""
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    try:
-        s.bind(("127.0.0.1", sitl.FDM_PORT))
-    except OSError as exc:
-        s.close()
-        pytest.skip(f"UDP {sitl.FDM_PORT} is taken ({exc}): a SITL runs on this host")
+    s.bind(("127.0.0.1", 0))
     s.settimeout(5.0)
     yield s
     s.close()
@@ -60,14 +63,19 @@ def stand_in() -> Iterator[subprocess.Popen[bytes]]:
     p.wait(timeout=10)
 
 
-def _bridge(tmp_path: Path, pid: int, priority: int = 0) -> br.Bridge:
-    b = br.Bridge(_cfg(priority), tmp_path / "sitl", firmware_pid=pid)
-    try:
-        b.start()
-    except sitl.SitlError as exc:
-        if "cannot bind UDP" in str(exc):
-            pytest.skip(str(exc))
-        raise
+MOTOR_ADDR: dict[int, tuple[str, int]] = {}  # per FDM socket: where its bridge reads motors
+
+
+def _bridge(tmp_path: Path, pid: int, fdm: socket.socket, priority: int = 0) -> br.Bridge:
+    motor_port = _free_udp_port()
+    b = br.Bridge(
+        _cfg(priority),
+        tmp_path / "sitl",
+        firmware_pid=pid,
+        ports=(motor_port, int(fdm.getsockname()[1])),
+    )
+    b.start()
+    MOTOR_ADDR[id(fdm)] = ("127.0.0.1", motor_port)
     return b
 
 
@@ -107,7 +115,7 @@ def test_set_realtime_reports_a_refusal_instead_of_raising() -> None:
 def test_bridge_process_flies_on_motor_packets_and_streams_fdm(
     tmp_path: Path, fdm_port: socket.socket, stand_in: subprocess.Popen[bytes]
 ) -> None:
-    b = _bridge(tmp_path, stand_in.pid)
+    b = _bridge(tmp_path, stand_in.pid, fdm_port)
     try:
         assert b.ready["pid"] != stand_in.pid and b.proc is not None
         assert b.proc.pid == b.ready["pid"]
@@ -123,8 +131,8 @@ def test_bridge_process_flies_on_motor_packets_and_streams_fdm(
         while time.monotonic() < deadline:
             packet, _ = fdm_port.recvfrom(256)
             t_fdm.append(struct.unpack("<18d", packet)[0])
-            motors.sendto(struct.pack("<4f", 0.6, 0.6, 0.6, 0.6), ("127.0.0.1", sitl.MOTOR_PORT))
-            motors.sendto(b"short", ("127.0.0.1", sitl.MOTOR_PORT))  # counted, not used
+            motors.sendto(struct.pack("<4f", 0.6, 0.6, 0.6, 0.6), MOTOR_ADDR[id(fdm_port)])
+            motors.sendto(b"short", MOTOR_ADDR[id(fdm_port)])  # counted, not used
             seen += b.states()
             if seen and -seen[-1].state.vehicle_pos[2] > 0.5:
                 break
@@ -150,7 +158,7 @@ def test_bridge_process_flies_on_motor_packets_and_streams_fdm(
 def test_bridge_stops_the_firmware_when_the_simulator_goes_away(
     tmp_path: Path, fdm_port: socket.socket, stand_in: subprocess.Popen[bytes]
 ) -> None:
-    b = _bridge(tmp_path, stand_in.pid)
+    b = _bridge(tmp_path, stand_in.pid, fdm_port)
     b.go(time.monotonic_ns())
     fdm_port.recvfrom(256)
     assert b.proc is not None and b.proc.stdin is not None
@@ -185,7 +193,7 @@ def test_world_follows_the_bridge_and_publishes_its_states(
     )
     pose = ground.latest("vehicle/pose")
     truth = ground.latest("sim/truth")
-    b = _bridge(tmp_path, stand_in.pid)
+    b = _bridge(tmp_path, stand_in.pid, fdm_port)
     fc = sitl.BetaflightSitl(Path("/nonexistent"), cfg, tmp_path / "sitl")
     fc.bridge = b
     world = World(cfg, fc, _Recorder(bus), source=b)
@@ -196,7 +204,7 @@ def test_world_follows_the_bridge_and_publishes_its_states(
         deadline = time.monotonic() + 30.0
         while time.monotonic() < deadline:
             fdm_port.recvfrom(256)
-            motors.sendto(struct.pack("<4f", 0.6, 0.6, 0.6, 0.6), ("127.0.0.1", sitl.MOTOR_PORT))
+            motors.sendto(struct.pack("<4f", 0.6, 0.6, 0.6, 0.6), MOTOR_ADDR[id(fdm_port)])
             if world.counters.source_states > 300 and pose.get() is not None:
                 break
         state, _ = world.snapshot()
@@ -206,7 +214,7 @@ def test_world_follows_the_bridge_and_publishes_its_states(
         world.controls.held = False  # released: now the motors lift it
         while time.monotonic() < deadline:
             fdm_port.recvfrom(256)
-            motors.sendto(struct.pack("<4f", 0.6, 0.6, 0.6, 0.6), ("127.0.0.1", sitl.MOTOR_PORT))
+            motors.sendto(struct.pack("<4f", 0.6, 0.6, 0.6, 0.6), MOTOR_ADDR[id(fdm_port)])
             p = pose.get()
             if p is not None and -p.pos_ned_m[2] > 0.5:
                 break

@@ -326,3 +326,16 @@ def test_angle_mode_step_response_of_the_generated_profile(tmp_path: Path) -> No
         assert f.overshoot is not None and f.overshoot < 0.15
         assert f.fit_zeta > 0.5
     assert info["bridge"]["fdm_sent"] == info["bridge"]["steps"]
+
+
+def test_a_restarted_firmware_flies_on_with_the_same_bridge(flying: sitl.BetaflightSitl) -> None:
+    """The preflight's way out of a stuck boot grace flag (docs/fc-setup.md §8): the
+    firmware process starts again, the bridge learns its pid and keeps feeding it."""
+    old = flying.proc.pid if flying.proc else 0
+    flying.restart("test")
+    assert flying.proc is not None and flying.proc.pid != old
+    assert flying.bridge.firmware_pid == flying.proc.pid
+    info = flying.preflight(flying.cfg, timeout_s=30.0)
+    assert info["restarts"] == ["test"] and set(info["flags_while_booting"]) <= set(EXPLAINED)
+    with MspClient(URL, timeout_s=0.3) as c:
+        assert _ready(c) is not None  # RC in, nothing blocks arming

@@ -225,11 +225,19 @@ def _stop_firmware(pid: int) -> None:
         os.kill(pid, signal.SIGKILL)
 
 
-def run_bridge(cfg: Any, ring: StateRing, commands: _Commands, out: IO[str], fw_pid: int) -> int:
-    """The bridge's loop (module docstring); returns the exit code."""
+def run_bridge(
+    cfg: Any,
+    ring: StateRing,
+    commands: _Commands,
+    out: IO[str],
+    fw_pid: int,
+    ports: tuple[int, int] = (bf.MOTOR_PORT, bf.FDM_PORT),
+) -> int:
+    """The bridge's loop (module docstring); returns the exit code. ``ports``: motor
+    outputs in, FDM out (the firmware's fixed ones unless a test plays the firmware)."""
     stats = BridgeStats(scheduling=bf.set_realtime(0, cfg.sim.sitl_rt_priority))
     try:
-        link = bf.FdmLink()
+        link = bf.FdmLink(*ports)
     except bf.SitlError as exc:
         _reply(out, error=str(exc))
         return 2
@@ -249,6 +257,8 @@ def run_bridge(cfg: Any, ring: StateRing, commands: _Commands, out: IO[str], fw_
     t0_ns = -1
     while t0_ns < 0:  # wait for the world's start
         for msg in commands.poll(0.5):
+            if "firmware_pid" in msg:
+                fw_pid = int(msg["firmware_pid"])
             if "go" in msg:
                 t0_ns = int(msg["go"])
             if "stop" in msg:
@@ -316,6 +326,8 @@ def run_bridge(cfg: Any, ring: StateRing, commands: _Commands, out: IO[str], fw_
                 p = c.get("push_ned_n") or (0.0, 0.0, 0.0)
                 push = (float(p[0]), float(p[1]), float(p[2]))
                 push_until_ns = int(c.get("push_until_ns", -1))
+            if "firmware_pid" in msg:
+                fw_pid = int(msg["firmware_pid"])
             if "stop" in msg:
                 stop = "stop command"
         if commands.eof:
@@ -343,15 +355,20 @@ def run_bridge(cfg: Any, ring: StateRing, commands: _Commands, out: IO[str], fw_
 
 
 def main(argv: list[str]) -> int:
-    """``python -m loadcam.sim.bridge CONFIG RING FIRMWARE_PID`` (started by :class:`Bridge`)."""
-    if len(argv) != 3:
-        print("usage: python -m loadcam.sim.bridge CONFIG RING FIRMWARE_PID", file=sys.stderr)
+    """``python -m loadcam.sim.bridge CONFIG RING FIRMWARE_PID MOTOR_PORT FDM_PORT``
+    (started by :class:`Bridge`)."""
+    if len(argv) != 5:
+        print(
+            "usage: python -m loadcam.sim.bridge CONFIG RING FIRMWARE_PID MOTOR_PORT FDM_PORT",
+            file=sys.stderr,
+        )
         return 2
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the simulator stops it (stop / stdin EOF)
     cfg = load_config(argv[0])
     ring = StateRing(Path(argv[1]), create=False)
     try:
-        return run_bridge(cfg, ring, _Commands(sys.stdin.fileno()), sys.stdout, int(argv[2]))
+        ports = (int(argv[3]), int(argv[4]))
+        return run_bridge(cfg, ring, _Commands(sys.stdin.fileno()), sys.stdout, int(argv[2]), ports)
     finally:
         ring.close()
 
@@ -367,8 +384,15 @@ class Bridge:
     """The simulator's handle on the bridge process: start, ``go``, controls, the states
     it wrote (:meth:`states`, the world's ``source``), stop with its stats."""
 
-    def __init__(self, cfg: Any, workdir: Path, firmware_pid: int) -> None:
+    def __init__(
+        self,
+        cfg: Any,
+        workdir: Path,
+        firmware_pid: int,
+        ports: tuple[int, int] = (bf.MOTOR_PORT, bf.FDM_PORT),
+    ) -> None:
         self.cfg, self.workdir, self.firmware_pid = cfg, workdir, firmware_pid
+        self.ports = ports  # motor outputs in, FDM out
         self.proc: subprocess.Popen[str] | None = None
         self.ring: StateRing | None = None
         self.ready: dict[str, Any] = {}
@@ -418,6 +442,8 @@ class Bridge:
                 str(cfg_path),
                 str(self._ring_path),
                 str(self.firmware_pid),
+                str(self.ports[0]),
+                str(self.ports[1]),
             ],
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
@@ -468,6 +494,11 @@ class Bridge:
 
     def go(self, t_start_ns: int) -> None:
         self._send(go=t_start_ns)
+
+    def set_firmware_pid(self, pid: int) -> None:
+        """The firmware was started again: the process to stop if the simulator dies."""
+        self.firmware_pid = pid
+        self._send(firmware_pid=pid)
 
     def set_controls(
         self, held: bool, push_ned_n: tuple[float, float, float], push_until_ns: int

@@ -66,11 +66,18 @@ HOME_LON_DEG = -4.2892
 EARTH_RADIUS_M = 6_371_000.0
 ARMED_MOTOR_MIN = 0.01  # disarmed outputs are 0.0, armed idle 0.055 (dshot_idle_value 550)
 BOOT_TIMEOUT_S = 15.0
+BOOT_ATTEMPTS = 2  # firmware starts before giving up (a start that never answers MSP)
+GRACE_STUCK_S = 8.0  # BOOTGRACE (5 s; clears 5.0-5.2 s after a start) still set: start again
+GRACE_RESTARTS = 2
 FDM_TIMESTAMP_S = 1.0  # constant on purpose: see the module docstring ("clock")
 
 
 class SitlError(RuntimeError):
     """One line: why the firmware cannot be flown (missing binary, failed start...)."""
+
+
+class _BootFailed(SitlError):
+    """This start of the firmware process did not answer MSP (another start may)."""
 
 
 def set_realtime(pid: int, priority: int) -> str:
@@ -233,18 +240,21 @@ class FdmLink:
     """The firmware's UDP links: motor outputs in on 9002 (this side binds it; one owner per
     host), FDM packets out to 9003. Counts packets, bad packets and gaps between FDM sends."""
 
-    def __init__(self) -> None:
+    def __init__(self, motor_port: int = MOTOR_PORT, fdm_port: int = FDM_PORT) -> None:
+        """The firmware's fixed ports by default; tests that play the firmware give
+        others (so they never meet a real SITL on the same host)."""
+        self.fdm_addr = ("127.0.0.1", fdm_port)
         self.counters = LinkCounters()
         self.motors = (0.0, 0.0, 0.0, 0.0)
         self._last_fdm: float | None = None
         self._first_fdm = 0.0
         self._rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # no SO_REUSEADDR: one owner
         try:
-            self._rx.bind(("127.0.0.1", MOTOR_PORT))
+            self._rx.bind(("127.0.0.1", motor_port))
         except OSError as exc:
             self._rx.close()
             raise SitlError(
-                f"cannot bind UDP {MOTOR_PORT} for the firmware's motor outputs ({exc}): "
+                f"cannot bind UDP {motor_port} for the firmware's motor outputs ({exc}): "
                 "another SITL run on this host?"
             ) from None
         self._rx.setblocking(False)
@@ -289,7 +299,7 @@ class FdmLink:
         self._last_fdm = now
         with contextlib.suppress(OSError):
             # Constant timestamp: the firmware clock stays at 1x (module docstring).
-            self._tx.sendto(fdm_packet(quad, state, FDM_TIMESTAMP_S), ("127.0.0.1", FDM_PORT))
+            self._tx.sendto(fdm_packet(quad, state, FDM_TIMESTAMP_S), self.fdm_addr)
             k.fdm_sent += 1
 
     def close(self) -> None:
@@ -336,11 +346,13 @@ class BetaflightSitl:
         self.started_s = 0.0
         self.boot_s = 0.0
         self.scheduling = "normal"
+        self.restarts: list[str] = []  # why the firmware was started again (boot, BOOTGRACE)
 
     # ---- process
 
     def start(self) -> None:
         self.workdir.mkdir(parents=True, exist_ok=True)
+        self.log_path.unlink(missing_ok=True)
         for stale in ("eeprom.bin",):
             with contextlib.suppress(FileNotFoundError):
                 (self.workdir / stale).unlink()
@@ -370,17 +382,31 @@ class BetaflightSitl:
                 f"{self.binary} --config exited {done.returncode} without saving eeprom.bin "
                 f"(see {self.workdir / 'betaflight-config.log'})"
             )
-        log = self.log_path.open("wb")
-        t0 = time.monotonic()
-        self.proc = subprocess.Popen(
-            [str(self.binary)],
-            cwd=self.workdir,
-            stdout=log,
-            stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL,
-            start_new_session=True,
+        for attempt in range(BOOT_ATTEMPTS):
+            try:
+                self._boot()
+                return
+            except _BootFailed as exc:
+                self._stop_process()
+                self.restarts.append(f"boot {attempt + 1}: {exc}")
+        raise SitlError(
+            f"the SITL did not answer MSP on TCP {MSP_PORT} in {BOOT_ATTEMPTS} starts of "
+            f"{BOOT_TIMEOUT_S:.0f} s each (see {self.log_path})"
         )
-        log.close()
+
+    def _boot(self) -> None:
+        """Start the firmware process (its saved configuration) and wait until MSP answers."""
+        seen_from = self.log_path.stat().st_size if self.log_path.exists() else 0
+        with self.log_path.open("ab") as log:
+            t0 = time.monotonic()
+            self.proc = subprocess.Popen(
+                [str(self.binary)],
+                cwd=self.workdir,
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                stdin=subprocess.DEVNULL,
+                start_new_session=True,
+            )
         prio = self.cfg.sim.sitl_rt_priority
         self.scheduling = set_realtime(self.proc.pid, prio)  # its threads inherit it
         self.started_s = t0
@@ -388,8 +414,10 @@ class BetaflightSitl:
         while time.monotonic() < deadline:
             if self.proc.poll() is not None:
                 raise SitlError(f"the SITL exited {self.proc.returncode} (see {self.log_path})")
-            if "bind port 5761" in self.log_path.read_text(errors="replace"):
-                break
+            with self.log_path.open("rb") as f:
+                f.seek(seen_from)
+                if b"bind port 5761" in f.read():
+                    break
             time.sleep(0.05)
         # Threads started before the call above did not inherit it.
         self.scheduling = set_realtime_threads(self.proc.pid, prio)
@@ -406,13 +434,19 @@ class BetaflightSitl:
             ):
                 c.api_version()
                 self.boot_s = time.monotonic() - t0
+                if self.bridge is not None:
+                    self.bridge.set_firmware_pid(self.proc.pid)
                 return
             time.sleep(0.2)
-        raise SitlError(f"the SITL did not open TCP {MSP_PORT} in {BOOT_TIMEOUT_S:.0f} s")
+        raise _BootFailed(f"no MSP answer in {BOOT_TIMEOUT_S:.0f} s")
 
-    def close(self) -> None:
-        if self.bridge is not None:
-            self.bridge.close()
+    def restart(self, why: str) -> None:
+        """Stop the firmware process and start it again (same saved configuration)."""
+        self.restarts.append(why)
+        self._stop_process()
+        self._boot()
+
+    def _stop_process(self) -> None:
         if self.proc is not None and self.proc.poll() is None:
             self.proc.send_signal(signal.SIGTERM)
             try:
@@ -420,6 +454,11 @@ class BetaflightSitl:
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait(timeout=3)
+
+    def close(self) -> None:
+        if self.bridge is not None:
+            self.bridge.close()
+        self._stop_process()
 
     def __enter__(self) -> BetaflightSitl:
         self.start()
@@ -441,47 +480,74 @@ class BetaflightSitl:
         ANGLE and the boot grace time (``pwr_on_arm_grace``, 5 s) is over."""
         t0 = time.monotonic()
         seen: list[str] = []
-        try:
-            with MspClient(f"tcp://127.0.0.1:{MSP_PORT}", timeout_s=0.3, retries=3) as c:
-                # Right after boot (and on a loaded host for seconds) the firmware's TCP
-                # thread may not accept yet although the port listens: retry until it talks.
-                while True:
-                    try:
-                        api = c.api_version()
-                        break
-                    except MspError:
-                        if time.monotonic() - t0 > timeout_s:
-                            raise
-                        if tick is not None:
-                            tick("preflight")
-                        time.sleep(0.2)
-                variant, version = c.fc_variant(), c.fc_version()
-                disarmed = RcCommand(throttle=1000, aux=(round(cfg.control.disarm_us),))
-                while True:
-                    c.set_raw_rc(disarmed)  # a receiver that talks, switch low, as a radio would
-                    names = c.status().arming_disable_names or []
-                    seen = sorted(set(seen) | set(names))
-                    if set(names) <= {"RXLOSS"}:
-                        break  # RXLOSS comes back once it stops: loadcam control takes over
-                    if time.monotonic() - t0 > timeout_s:
-                        raise SitlError(
-                            f"the firmware still refuses to arm {timeout_s:.0f} s after boot: "
-                            f"{', '.join(names)} (see {self.log_path})"
-                        )
-                    if should_stop is not None and should_stop():
-                        raise KeyboardInterrupt
-                    if tick is not None:
-                        tick("preflight")
-                    time.sleep(0.1)
-        except MspError as exc:
-            raise SitlError(f"the firmware's MSP port: {exc}") from None
+        for attempt in range(GRACE_RESTARTS + 1):
+            try:
+                api, variant, version, stuck = self._wait_ready(
+                    cfg, seen, t0, timeout_s, should_stop, tick, attempt < GRACE_RESTARTS
+                )
+            except MspError as exc:
+                raise SitlError(f"the firmware's MSP port: {exc}") from None
+            if not stuck:
+                break
+            # docs/fc-setup.md §8: a start whose scheduler fell a gyro period behind right
+            # after its init never runs the gyro/PID/RX loop again; BOOTGRACE, cleared only
+            # by that loop's RX task, stays set although RC and FDM flow. Start it again.
+            self.restart(f"BOOTGRACE still set {GRACE_STUCK_S:.0f} s after the start")
         return {
             "variant": variant.identifier,
             "fc_version": str(version),
             "api_version": str(api),
             "flags_while_booting": seen,
             "ready_after_boot_s": round(time.monotonic() - self.started_s, 2),
+            "restarts": list(self.restarts),
         }
+
+    def _wait_ready(
+        self,
+        cfg: Any,
+        seen: list[str],
+        t0: float,
+        timeout_s: float,
+        should_stop: Any,
+        tick: Any,
+        may_restart: bool,
+    ) -> tuple[Any, Any, Any, bool]:
+        """One firmware start's wait (see :meth:`preflight`); the last item says the boot
+        grace flag stuck and a restart is wanted."""
+        with MspClient(f"tcp://127.0.0.1:{MSP_PORT}", timeout_s=0.3, retries=3) as c:
+            # Right after boot (and on a loaded host for seconds) the firmware's TCP
+            # thread may not accept yet although the port listens: retry until it talks.
+            while True:
+                try:
+                    api = c.api_version()
+                    break
+                except MspError:
+                    if time.monotonic() - t0 > timeout_s:
+                        raise
+                    if tick is not None:
+                        tick("preflight")
+                    time.sleep(0.2)
+            variant, version = c.fc_variant(), c.fc_version()
+            disarmed = RcCommand(throttle=1000, aux=(round(cfg.control.disarm_us),))
+            while True:
+                c.set_raw_rc(disarmed)  # a receiver that talks, switch low, as a radio would
+                names = c.status().arming_disable_names or []
+                seen[:] = sorted(set(seen) | set(names))
+                if set(names) <= {"RXLOSS"}:
+                    return api, variant, version, False  # RXLOSS returns once RC stops
+                since_boot = time.monotonic() - self.started_s
+                if may_restart and "BOOTGRACE" in names and since_boot > GRACE_STUCK_S:
+                    return api, variant, version, True
+                if time.monotonic() - t0 > timeout_s:
+                    raise SitlError(
+                        f"the firmware still refuses to arm {timeout_s:.0f} s after boot: "
+                        f"{', '.join(names)} (see {self.log_path})"
+                    )
+                if should_stop is not None and should_stop():
+                    raise KeyboardInterrupt
+                if tick is not None:
+                    tick("preflight")
+                time.sleep(0.1)
 
     # ---- world's flight-controller port
 
@@ -550,6 +616,7 @@ def flight_summary(run_dir: Path) -> dict[str, Any] | None:
         if t_armed is None or t_arm_put is None
         else round(t_armed - t_arm_put, 3),
         "flags_while_booting": fc.get("flags_while_booting"),
+        "restarts": fc.get("restarts") or [],
         "loop_hz_armed": meta.get("control_loop_hz_armed"),
         "max_rc_gap_ms": counters.get("max_rc_gap_ms"),
         "rc_gaps_over_100ms": counters.get("rc_gaps_over_100ms", 0),

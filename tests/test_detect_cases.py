@@ -382,10 +382,11 @@ def test_mask_is_returned_for_previews() -> None:
 
 def test_the_new_gates_are_what_decides() -> None:
     merged = disc(
-        cv2.rectangle(ground(20), (300, 225), (420, 255), (50, 50, 50), -1), (300.4, 240.2)
+        cv2.rectangle(ground(20), (300, 205), (420, 275), (50, 50, 50), -1), (300.4, 240.2)
     )
-    # Without the rim search, the load merged with a bar is a blob whose hull is not round:
-    # the miss names the weakest soft gate, and the factors say by how much.
+    # Without the rim search, the load merged with a bar too wide for the tail cut (wider
+    # than its widest opening) is a blob whose hull is not round: the miss names the
+    # weakest soft gate, and the factors say by how much.
     r = detect(merged, dataclasses.replace(DEFAULT, merged_fit=False), HINT)
     assert not r.found and r.reason == "bad_shape" and r.best_reject is not None
     assert r.best_reject["score"] < DEFAULT.min_score

@@ -160,3 +160,26 @@ def test_adaptive_window_follows_the_load_and_stays_in_reach() -> None:
     assert 60 < moved.hsv_hi[2] <= 60 + ADAPT_REACH_V
     assert detect(img, moved, Hint(None, R)).found
     assert adapted(params, None) is params
+
+
+@pytest.mark.parametrize("cord_px", [18, 22])
+def test_a_wide_cord_in_the_loads_colour_is_cut_off(cord_px: float) -> None:
+    """A light cord on a white load seen from a camera 2 cm beside the attachment is about
+    half the load's radius wide where it leaves the rim and wider towards the lens: the
+    tail cut separates it and the centre is the disc's."""
+    white = (235, 235, 235)
+    img = scene(CENTRE, load=white, ground=70, cord_px=cord_px, cord=white)
+    r = detect(img, WHITE, Hint(None, R))
+    assert r.found, f"{r.reason} {r.best_reject}"
+    assert math.hypot(r.pixel[0] - CENTRE[0], r.pixel[1] - CENTRE[1]) <= 1.0
+
+
+def test_a_lumpy_patch_is_not_trimmed_into_a_load() -> None:
+    """A lumpy dark patch of the load's size (a disc with three lobes): the tail cut must not
+    trim it into a load."""
+    img = np.clip(np.random.default_rng(5).normal(150, 8, (H, W, 3)), 0, 255).astype(np.uint8)
+    for dx, dy, rr in ((0, 0, 0.9), (0.75, 0.3, 0.55), (-0.5, 0.7, 0.5), (-0.3, -0.8, 0.5)):
+        c = (CENTRE[0] + dx * R, CENTRE[1] + dy * R)
+        cv2.circle(img, _pt(c), round(rr * R * S), (22, 22, 22), -1, cv2.LINE_AA, 8)
+    r = detect(img, BLACK, Hint(None, R))
+    assert not r.found, f"found at {r.pixel}, confidence {r.confidence:.2f}"

@@ -167,3 +167,43 @@ def test_coarse_boxes_cover_small_blobs_and_give_up_on_black() -> None:
     assert boxes is not None and len(boxes) == 1
     x, y, w, h = boxes[0]
     assert x <= 200 and x + w >= 207 and y <= 300 and y + h >= 307
+
+
+def _variation(seed: int, index: int) -> tuple[Config, Scene]:
+    from loadcam.benchmarks.accuracy import variation_scene
+
+    rng = np.random.default_rng(seed)
+    for i in range(index + 1):
+        cfg, sc, _ = variation_scene(rng, i)
+    return cfg, sc
+
+
+# Scenes of the accuracy bench's tuning seeds (7, 8; never the reported seed 2026) that
+# the detector of session 1 missed: a light cord half the load's radius wide at the rim on a
+# white load (8/161, 8/284), a dark cord widening to the image edge on a glossy black
+# load at the image corner (7/315). Session 1's tail cut (one opening, 0.6 R across) left
+# the cord on; the wider openings cut it off.
+@pytest.mark.parametrize("seed,index", [(8, 161), (8, 284), (7, 315)])
+def test_wide_cords_in_the_loads_colour_are_cut_off(seed: int, index: int) -> None:
+    cfg, sc = _variation(seed, index)
+    image, truth = render(sc, cfg)
+    assert truth["visible_fraction"] >= 0.7
+    msg = Tracker(cfg).process(Frame(image, 0, 0, attitude=sc.attitude, gimbal_rad=sc.gimbal_rad))
+    assert msg.valid, msg.reason
+    assert msg.load_ned_m is not None
+    va, vb = np.asarray(msg.load_ned_m), np.asarray(sc.load_ned_m)
+    err = math.degrees(
+        math.acos(min(1.0, float(va @ vb / np.linalg.norm(va) / np.linalg.norm(vb))))
+    )
+    assert err < 0.5
+
+
+def test_a_lumpy_patch_trimmed_round_by_a_wide_opening_is_no_load() -> None:
+    """7/11: the load is out of view; a lumpy dark patch of its size, which the widest
+    opening trims into a round core (a false detection before the tail's reach and extent
+    were checked), is no load."""
+    cfg, sc = _variation(7, 11)
+    image, truth = render(sc, cfg)
+    assert truth["visible_fraction"] == 0.0
+    msg = Tracker(cfg).process(Frame(image, 0, 0, attitude=sc.attitude, gimbal_rad=sc.gimbal_rad))
+    assert not msg.valid

@@ -25,6 +25,7 @@ Targets: pinhole median <= 0.2°, p95 <= 0.6°; recall >= 99 %; false detections
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 import sys
 from pathlib import Path
@@ -168,7 +169,11 @@ def colour_thresholds(name: str) -> tuple[list[int], list[int]]:
     if name == "black":
         return [0, 0, 0], [179, 255, 70]
     if name == "white":
-        return [0, 0, 120], [179, 60, 255]
+        # A white-balance cast of +-15 % on B and R alone gives a white load a saturation of
+        # up to 1 - 0.85 / 1.15 = 0.26 (66 of 255); 90 leaves room for shading and JPEG.
+        # (Chosen on seeds 7-9; V >= 100 keeps more of a shaded side at exposure 0.6 but lets
+        # a grey ground in at exposure 1.5.)
+        return [0, 0, 120], [179, 90, 255]
     b, g, r = LOAD_COLOURS[name]
     hsv = cv2.cvtColor(np.array([[[b, g, r]]], np.uint8), cv2.COLOR_BGR2HSV)[0, 0]
     h = int(hsv[0])
@@ -221,13 +226,19 @@ def variation_scene(rng: np.random.Generator, i: int) -> tuple[Config, Scene, di
             dataclasses.replace(o, bgr=_bgr_of_hue((hue + 60 + int(rng.integers(0, 60))) % 180))
             for o in objects
         )
+    cord_m = float(rng.uniform(0.002, 0.008))
+    # the user knows their cord: its thickness and colour are in the config
+    cfg = dataclasses.replace(
+        cfg,
+        load=dataclasses.replace(cfg.load, cable_diameter_m=cord_m, cable_rgb=list(CORDS[cord])),
+    )
     scene = dataclasses.replace(
         scene,
         patches=patches,
         objects=objects,
         cable=True,
         cable_rgb=CORDS[cord],
-        cable_diameter_m=float(rng.uniform(0.002, 0.008)),
+        cable_diameter_m=cord_m,
         load_bgr=LOAD_COLOURS[load],
         # the issue's range: a highlight up to ~15 % of the disc
         load_gloss=float(rng.uniform(0.5, 1.2)) if glossy else 0.0,
@@ -252,6 +263,31 @@ def variation_scene(rng: np.random.Generator, i: int) -> tuple[Config, Scene, di
     return cfg, scene, values
 
 
+# A detection is right when its load direction is within this of the truth (the load, not
+# a distractor: 1 deg is about a third of the load's radius at 1 m).
+RIGHT_DEG = 1.0
+CONFIDENCE_BINS = (0.3, 0.5, 0.7, 0.8, 0.9, 1.0)
+
+
+def reliability(answers: list[tuple[float, bool]]) -> list[dict[str, Any]]:
+    """The confidence's reliability table: for each bin of ``CONFIDENCE_BINS`` (lo, hi],
+    the detections in it, their mean confidence (predicted precision) and the share of
+    them that were right (observed precision)."""
+    rows: list[dict[str, Any]] = []
+    for lo, hi in itertools.pairwise(CONFIDENCE_BINS):
+        inside = [(c, ok) for c, ok in answers if lo < c <= hi or c == lo == CONFIDENCE_BINS[0]]
+        n = len(inside)
+        rows.append(
+            {
+                "bin": [lo, hi],
+                "n": n,
+                "mean_confidence": round(sum(c for c, _ in inside) / n, 3) if n else None,
+                "precision": round(sum(ok for _, ok in inside) / n, 4) if n else None,
+            }
+        )
+    return rows
+
+
 def variation_set(n: int, renderer: str, seed: int = 2026) -> dict[str, Any]:
     """Track ``n`` scenes of the variation set rendered by ``renderer`` (``loadcam`` or
     ``mujoco``), each from scratch; the figures and per-variation recall."""
@@ -262,6 +298,7 @@ def variation_set(n: int, renderer: str, seed: int = 2026) -> dict[str, Any]:
     per: dict[str, dict[str, list[int]]] = {v: {} for v in VARIATIONS}
     conf_ok: list[float] = []
     conf_false: list[float] = []
+    answers: list[tuple[float, bool]] = []  # (confidence, the load's true direction)
     rng = np.random.default_rng(seed)
     t_report = now_ns()
     for i in range(n):
@@ -278,6 +315,8 @@ def variation_set(n: int, renderer: str, seed: int = 2026) -> dict[str, Any]:
                 hit[1] += 1
         if msg.valid:
             (conf_ok if frac > 0 else conf_false).append(float(msg.confidence or 0.0))
+            right = frac > 0 and cable_angle_deg(msg.load_ned_m, scene.load_ned_m) <= RIGHT_DEG
+            answers.append((float(msg.confidence or 0.0), right))
         if now_ns() - t_report > 2_000_000_000:
             t_report = now_ns()
             print(f"accuracy: {renderer}: {i + 1}/{n} scenes", file=sys.stderr, flush=True)
@@ -291,6 +330,7 @@ def variation_set(n: int, renderer: str, seed: int = 2026) -> dict[str, Any]:
     out["worst_variation_recall"] = None if worst is None else round(worst, 4)
     out["confidence_median_true"] = round(float(np.median(conf_ok)), 3) if conf_ok else None
     out["confidence_max_false"] = round(max(conf_false), 3) if conf_false else None
+    out["reliability"] = reliability(answers)
     return out
 
 
@@ -427,6 +467,13 @@ def renderers(n: int) -> dict[str, Any]:
             v = get(out[k])
             cells.append(f"{v}" + (f" (n={out[k][count]})" if count else ""))
         print(f"accuracy:   {label:32s} " + " | ".join(cells), flush=True)
+    for k in names:
+        text = "; ".join(
+            f"({b['bin'][0]}, {b['bin'][1]}] n={b['n']} conf {b['mean_confidence']} "
+            f"precision {b['precision']}"
+            for b in out[k]["reliability"]
+        )
+        print(f"accuracy:   {k} reliability: {text}", flush=True)
     for var in VARIATIONS:
         for k in names:
             d = out[k]["recall_by_variation"][var]

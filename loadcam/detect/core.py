@@ -296,6 +296,16 @@ _MIN_INLIERS, _W_INLIERS = 0.45, 0.04  # share of the outline on the fitted elli
 _MIN_ARC_CUT = 0.35
 _MIN_ARC, _W_ARC = 0.55, 0.015  # share of the angles around the centre the inliers cover
 _CLEAN_FILL = 0.985  # fill above this and uncut: the filled region's centroid is the centre
+# The tail cut's openings: discs of these shares of the expected radius, smallest first (a
+# cord narrower than the first is cut where it meets the load; a cord seen from a camera
+# right beside the attachment is wide at the rim and needs the wider ones). After a wide
+# opening, each part cut off must reach _TAIL_REACH x the radius from the centre.
+_TAIL_OPENINGS = (0.3, 0.6, 0.85)
+_TAIL_REACH = 1.6
+# On tuning seed 9 every load found by a tail cut had >= 1.03 x its area and reached
+# >= 1.53 x its radius from the centre of its enclosing circle: the wide openings are
+# tried only above these margins.
+_TAIL_MIN_AREA, _TAIL_MIN_EXTENT = 0.85, 1.35
 
 
 def _ellipse_residuals(q: np.ndarray, fit: Any) -> np.ndarray:
@@ -602,9 +612,15 @@ def _cut_tails(
 ) -> Candidate | None:
     """A load with a tail: the cord in the load's own colour (a dark cord on a dark load, a
     light one on a white load) or a thin leg touching it joins the load's blob. An opening
-    with a disc of 0.6 x the expected radius leaves a disc of the load's size unchanged and
-    cuts anything narrower than that where it meets the load; the pieces are scored again.
-    Returns the best piece that passes, or None."""
+    with a disc narrower than the load (diameter 0.6, 1.2, then 1.7 x the expected radius,
+    ``_TAIL_OPENINGS``) leaves a disc of the load's size unchanged and cuts anything
+    narrower than that where it meets the load; the pieces are scored again. Returns the
+    best piece that passes at the first opening where one does, or None. The wider
+    openings only for a blob of at least ``_TAIL_MIN_AREA`` x the load's area that sticks
+    out of a circle of ``_TAIL_MIN_EXTENT`` x its radius (a load with a wide tail; cheap
+    to check, and most blobs of the load's size are not)."""
+    wide = cv2.contourArea(contour) >= _TAIL_MIN_AREA * math.pi * radius * radius
+    wide = wide and cv2.minEnclosingCircle(contour)[1] >= _TAIL_MIN_EXTENT * radius
     x0, y0 = window[0], window[1]
     bx, by, bw, bh = cv2.boundingRect(contour)
     pad = 2
@@ -614,25 +630,63 @@ def _cut_tails(
     blob = np.zeros((py1 - py0, px1 - px0), np.uint8)
     # the blob with its holes filled (a highlight inside the load is the load)
     cv2.drawContours(blob, [contour], 0, 255, cv2.FILLED, offset=(-x0 - px0, -y0 - py0))
-    k = 2 * max(2, round(0.3 * radius)) + 1
-    opened = cv2.morphologyEx(blob, cv2.MORPH_OPEN, _kernel(k))
+    # Openings by a disc of radius rho through the exact distance transform, at a cost that
+    # does not grow with rho: the erosion keeps the pixels farther than rho from the
+    # background, the dilation the pixels within rho of those.
+    inner = cv2.distanceTransform(blob, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    deepest = float(inner.max())
+    for i, share in enumerate(_TAIL_OPENINGS if wide else _TAIL_OPENINGS[:1]):
+        rho = max(2, round(share * radius))
+        if deepest <= rho:
+            break  # nothing survives this opening or a wider one
+        core = np.where(inner > rho, 0, 255).astype(np.uint8)  # 0 on the eroded blob
+        opened = np.where(
+            cv2.distanceTransform(core, cv2.DIST_L2, cv2.DIST_MASK_PRECISE) <= rho, 255, 0
+        ).astype(np.uint8)
+        opened &= blob
+        reach = _TAIL_REACH if i else 0.0
+        best = _tail_pieces(
+            contour, blob, opened, reach, (px0, py0), radius, window, image_wh, params, hint
+        )
+        if best is not None:
+            return best
+    return None
+
+
+def _tail_pieces(
+    contour: np.ndarray,
+    blob: np.ndarray,
+    opened: np.ndarray,
+    min_reach: float,
+    corner: tuple[int, int],
+    radius: float,
+    window: tuple[int, int, int, int],
+    image_wh: tuple[int, int],
+    params: DetectConfig,
+    hint: Hint | None,
+) -> Candidate | None:
+    """One opening of ``_cut_tails``: the pieces of the ``opened`` filled blob (a patch at
+    ``corner`` of the window), scored; the best that passes, whose
+    cut-off parts each reach ``min_reach`` x the radius from its centre."""
+    x0, y0 = window[0], window[1]
+    px0, py0 = corner
     # What the opening took must be a tail or two (a cord, a leg), not lobes all round.
     removed = cv2.bitwise_and(blob, cv2.bitwise_not(opened))
-    n, _, stats, _ = cv2.connectedComponentsWithStats(removed, connectivity=8)
-    bits = int((stats[1:, cv2.CC_STAT_AREA] >= max(6.0, 0.02 * math.pi * radius * radius)).sum())
-    if n <= 1 or bits > 2:
-        return None
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(removed, connectivity=8)
+    big = np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] >= max(6.0, 0.02 * math.pi * radius * radius))
+    if n <= 1 or len(big) > 2 or (min_reach and not len(big)):
+        return None  # (a wide opening that cut nothing off leaves the blob that failed)
     pieces, _ = cv2.findContours(
         opened, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE, offset=(x0 + px0, y0 + py0)
     )
     best = None
     expected = math.pi * radius * radius
     # The piece's own window: the patch, whose sides are the window's where the blob met it.
-    sub = (x0 + px0, y0 + py0, px1 - px0, py1 - py0)
+    sub = (x0 + px0, y0 + py0, blob.shape[1], blob.shape[0])
     for piece in pieces:
         pm = cv2.moments(piece)
         est = pm["m00"] + len(piece) / 2 + 1
-        if est < expected / (2.0 * params.size_gate):
+        if not expected / (2.0 * params.size_gate) <= est <= 2.0 * params.size_gate * expected:
             continue
         # Fit the rim on the blob's own outline where it bounds this piece: the opening's
         # new edge, where the tail was cut off, is not the load's.
@@ -645,7 +699,18 @@ def _cut_tails(
         cand, _ = _score_blob(opened, piece, pm, est, radius, sub, image_wh, params, hint, rim)
         ok = cand is not None and cand.score >= params.min_score
         if ok and cand is not None and (best is None or cand.score > best.score):
-            best = cand
+            # A tail runs away from the load (a cord, a leg): after a wide opening, what was
+            # cut off must reach beyond _TAIL_REACH x the radius from the centre. The lobes
+            # of a lumpy patch, which a wide opening also trims into a round core, do not.
+            cu, cv = cand.pixel[0] - x0 - px0, cand.pixel[1] - y0 - py0
+            for j in big:
+                ys, xs = np.nonzero(labels == j + 1)
+                reach = float(np.sqrt(((xs - cu) ** 2 + (ys - cv) ** 2).max()))
+                if reach < min_reach * radius:
+                    ok = False
+                    break
+            if ok:
+                best = cand
     return best
 
 

@@ -194,6 +194,15 @@ class DetectConfig:
         doc="soft gate on the RMS distance of the outline's inliers from the robustly "
         "fitted ellipse, px; 0 disables",
     )
+    max_outline_mismatch: float = key(
+        0.35,
+        lo=0.0,
+        hi=2.0,
+        doc="soft gate on how far the fitted ellipse's shape (axis ratio and direction) is "
+        "from the outline a sphere projects to at that pixel (0 = same, 0.31 = a circle "
+        "against a 0.75 ellipse, 0.45 against a 0.6 one); needs the tracker's geometry; "
+        "0 disables",
+    )
     edge_fit: bool = key(
         True,
         doc="a blob cut by the image edge: centre from the ellipse fitted to its uncut outline",

@@ -123,7 +123,8 @@ def test_mostly_hidden_is_not_a_load_and_the_miss_says_why() -> None:
     r = detect(img, BLACK, Hint(None, R))
     assert not r.found and r.reason == "bad_shape"
     assert r.best_reject is not None and r.best_reject["score"] < BLACK.min_score
-    assert set(FACTORS) - {"shape"} <= set(r.best_reject)
+    # (the outline factor is computed only for a blob that passes the others)
+    assert set(FACTORS) - {"shape", "outline"} <= set(r.best_reject)
 
 
 def test_confidence_falls_with_the_damage() -> None:

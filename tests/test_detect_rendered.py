@@ -207,3 +207,18 @@ def test_a_lumpy_patch_trimmed_round_by_a_wide_opening_is_no_load() -> None:
     assert truth["visible_fraction"] == 0.0
     msg = Tracker(cfg).process(Frame(image, 0, 0, attitude=sc.attitude, gimbal_rad=sc.gimbal_rad))
     assert not msg.valid
+
+
+def test_an_elliptic_patch_of_the_loads_size_is_not_the_sphere() -> None:
+    """A flat dark ellipse (aspect 0.6) of the load's apparent size near the image centre:
+    a sphere there would project to a near circle, so the outline gate
+    (``detect.max_outline_mismatch``) rejects it. Without the gate it is a false detection."""
+    sc = scene(-300.0, 240.0, patches=(patch_beside(200, 200, "ellipse", 0.6),))
+    image, truth = render(sc, CFG)
+    assert not truth["visible"]
+    off = dataclasses.replace(CFG, detect=dataclasses.replace(CFG.detect, max_outline_mismatch=0))
+    assert Tracker(off).process(Frame(image, 0, 0)).valid  # the premise: shape alone passes it
+    tracker = Tracker(CFG)
+    msg = tracker.process(Frame(image, 0, 0))
+    assert not msg.valid and msg.reason == "bad_shape"
+    assert tracker.counters["misses_by_gate"] == {"outline": 1}

@@ -24,6 +24,7 @@ there the whole frame is searched. Every miss carries a reason (``MISS_REASONS``
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -56,6 +57,7 @@ FACTORS = (
     "residual",
     "fit",
     "distance",
+    "outline",
     "shape",
 )
 
@@ -71,6 +73,9 @@ class Hint:
     expected_radius_px: float | None = None
     fallback: bool = True  # search the full frame when the ROI has nothing
     radius_at: Callable[[float, float], float] | None = None
+    # outline_at(u, v): the outline (N x 2 px) a sphere of the load's size seen at (u, v)
+    # projects to, for the outline gate (``detect.max_outline_mismatch``); None if unknown.
+    outline_at: Callable[[float, float], np.ndarray | None] | None = None
 
 
 @dataclass(frozen=True)
@@ -270,6 +275,7 @@ GATES: dict[str, tuple[str, str, int]] = {
     "axis": ("axis_raw", "min_axis_ratio", +1),
     "residual": ("residual_px_raw", "max_ellipse_residual_px", -1),
     "fit": ("inliers_raw", "", +1),
+    "outline": ("outline_raw", "max_outline_mismatch", -1),
 }
 
 
@@ -584,6 +590,9 @@ def _score_blob(
         excess_raw=excess,
         axis_raw=axis,
         residual_px_raw=residual,
+        ellipse_a_px=0.5 * da,
+        ellipse_b_px=0.5 * db,
+        ellipse_angle_deg=angle,
         inliers_raw=inliers,
         arc_raw=arc,
     )
@@ -599,6 +608,69 @@ def _score_blob(
     area = pm["m00"] + 0.5 * len(contour)
     cand = Candidate(centre, area, circ, solidity, score, axis, residual, cut, factors)
     return cand, factors
+
+
+# On the tuning seeds 7-9 (1500 scenes) the true detections' mismatch had median 0.008 and
+# maximum 0.295 (a white load with a leg); the gate (0.35) and width keep that at 0.94.
+_W_OUTLINE = 0.02
+
+
+def _shape_matrix(a: float, b: float, angle_deg: float) -> np.ndarray:
+    """An ellipse's shape alone (semi-axes a, b, direction): R diag(1, (minor/major)^2) R^T
+    with the major axis along R's first column."""
+    t = math.radians(angle_deg if a >= b else angle_deg + 90.0)
+    q = (min(a, b) / max(a, b)) ** 2 if max(a, b) > 0 else 1.0
+    c, s = math.cos(t), math.sin(t)
+    return np.array([[c * c + q * s * s, (1 - q) * c * s], [(1 - q) * c * s, s * s + q * c * c]])
+
+
+def outline_mismatch(factors: dict[str, float], outline: np.ndarray) -> float | None:
+    """How far a blob's fitted ellipse is in shape from ``outline``, the sphere's projected
+    outline at that pixel: the Frobenius distance of their shape matrices / sqrt 2 (0: the
+    same axis ratio and direction; a circle against a 0.75 ellipse: 0.31)."""
+    if len(outline) < 5 or "ellipse_a_px" not in factors:
+        return None
+    (_, _), (da, db), angle = cv2.fitEllipseDirect(np.asarray(outline, np.float32))
+    if not (da > 0 and db > 0):
+        return None
+    want = _shape_matrix(0.5 * da, 0.5 * db, angle)
+    got = _shape_matrix(
+        factors["ellipse_a_px"], factors["ellipse_b_px"], factors["ellipse_angle_deg"]
+    )
+    return float(np.linalg.norm(got - want)) / math.sqrt(2.0)
+
+
+def _outline_gate(cand: Candidate, params: DetectConfig, hint: Hint | None) -> Candidate:
+    """The outline factor on a passing candidate (computed last: it costs a projection):
+    the candidate with its score multiplied by it, or unchanged without the geometry. Only
+    while acquiring (no prediction): a tracked load is near its predicted pixel, and the
+    ROI path stays cheap."""
+    if hint is None or hint.outline_at is None or hint.predicted_px is not None:
+        return cand
+    if cand.factors is None or cand.cut:
+        return cand
+    outline = hint.outline_at(*cand.pixel)
+    d = None if outline is None else outline_mismatch(cand.factors, outline)
+    if d is None:
+        return cand
+    factors = dict(cand.factors)
+    factors["outline_raw"] = d
+    f = 1.0
+    if params.max_outline_mismatch > 0:
+        f = _logistic((params.max_outline_mismatch - d) / _W_OUTLINE)
+    factors["outline"] = f
+    factors["score"] = cand.score * f
+    return dataclasses.replace(cand, score=cand.score * f, factors=factors)
+
+
+def _has_lobes(cand: Candidate | None) -> bool:
+    """False for a blob that is its own fitted ellipse, all round (uncut, the outline on it,
+    filling it, nothing outside it): a round thing of the wrong size has no tail to cut."""
+    f = cand.factors if cand is not None else None
+    if cand is None or f is None or cand.cut:
+        return True
+    whole = f["inliers_raw"] >= 0.95 and f["arc_raw"] >= 0.95
+    return not (whole and f["fill_raw"] >= 0.97 and f["excess_raw"] <= 0.01)
 
 
 def _cut_tails(
@@ -765,7 +837,10 @@ def _search(
             # widening towards the lens, a shadow): cut it off as a tail.
             if sized and hint is not None and hint.expected_radius_px:
                 piece = _cut_tails(mask, c, hint.expected_radius_px, window, image_wh, params, hint)
-                if piece is not None and piece.area_px <= max_area:
+                if piece is not None:
+                    piece = _outline_gate(piece, params, hint)
+                ok = piece is not None and piece.score >= params.min_score
+                if ok and piece is not None and piece.area_px <= max_area:
                     out.append(piece)
             continue
         if area > 0:
@@ -780,10 +855,13 @@ def _search(
             continue
         cand, factors = _score_blob(mask, c, pm, est_area, radius, window, image_wh, params, hint)
         weak = cand is None or cand.score < params.min_score
-        if weak and radius and est_area > 0.7 * math.pi * radius * radius:
+        if weak and radius and est_area > 0.7 * math.pi * radius * radius and _has_lobes(cand):
             cut_cand = _cut_tails(mask, c, radius, window, image_wh, params, hint)
             if cut_cand is not None:
                 cand, factors = cut_cand, cut_cand.factors or factors
+        if cand is not None and cand.score >= params.min_score:
+            cand = _outline_gate(cand, params, hint)
+            factors = cand.factors or factors
         if cand is None or cand.score < params.min_score:
             weakest = weakest_gate(factors)
             stage = "wrong_size" if weakest == "size" else "bad_shape"

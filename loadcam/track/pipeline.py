@@ -29,6 +29,8 @@ import time
 from collections import Counter
 from typing import Any
 
+import numpy as np
+
 from loadcam.config import Config, DetectConfig
 from loadcam.detect import DetectResult, Hint, detect, weakest_gate
 from loadcam.detect.adaptive import ADAPT_MIN_CONFIDENCE, VWindow, adapted, learn
@@ -68,14 +70,13 @@ def _polygon_centroid(points: list[tuple[float, float]]) -> tuple[float, float] 
     return cx / (3.0 * a), cy / (3.0 * a)
 
 
-def silhouette_offset_px(
+def silhouette_px(
     centre_cam: tuple[float, float, float], radius_m: float, camera: CameraModel
-) -> tuple[float, float] | None:
-    """Area centroid of the projected silhouette of a sphere minus the projection of its
-    centre, px (camera-frame centre, m). None when it cannot be projected."""
-    cu, cv, ok = camera.pixel_from_ray1(*centre_cam)
+) -> list[tuple[float, float]] | None:
+    """The projected outline (px) of a sphere (camera-frame centre, m), through the camera
+    model (so lens distortion counts); None when it cannot be projected."""
     rays = silhouette_rays(centre_cam, radius_m, _SILHOUETTE_POINTS)
-    if not ok or rays is None:
+    if rays is None:
         return None
     pts = []
     for r in rays:
@@ -83,6 +84,18 @@ def silhouette_offset_px(
         if not ok_r:
             return None
         pts.append((u, v))
+    return pts
+
+
+def silhouette_offset_px(
+    centre_cam: tuple[float, float, float], radius_m: float, camera: CameraModel
+) -> tuple[float, float] | None:
+    """Area centroid of the projected silhouette of a sphere minus the projection of its
+    centre, px (camera-frame centre, m). None when it cannot be projected."""
+    cu, cv, ok = camera.pixel_from_ray1(*centre_cam)
+    pts = silhouette_px(centre_cam, radius_m, camera) if ok else None
+    if pts is None:
+        return None
     c = _polygon_centroid(pts)
     if c is None:
         return None
@@ -218,7 +231,17 @@ class Tracker:
                 return radius
             return expected_radius_px(rig, attitude, gimbal, est.load_ned_m)
 
-        return Hint(pixel, radius if radius > 0 else None, radius_at=radius_at)
+        def outline_at(u: float, v: float) -> np.ndarray | None:
+            est = load_from_pixel((u, v), rig, attitude, gimbal)
+            if not est.valid or est.load_ned_m is None:
+                return None
+            centre = load_in_camera(est.load_ned_m, rig, attitude, gimbal)
+            pts = silhouette_px(centre, 0.5 * rig.load_diameter_m, rig.camera)
+            return None if pts is None else np.asarray(pts)
+
+        return Hint(
+            pixel, radius if radius > 0 else None, radius_at=radius_at, outline_at=outline_at
+        )
 
     def process(
         self,

@@ -10,6 +10,7 @@ import math
 import numpy as np
 import pytest
 
+from loadcam.benchmarks.accuracy import variation_scene
 from loadcam.config import Config
 from loadcam.detect import Hint, detect
 from loadcam.geometry import Rig, camera_from_config, load_from_swing, pixel_from_load
@@ -170,8 +171,6 @@ def test_coarse_boxes_cover_small_blobs_and_give_up_on_black() -> None:
 
 
 def _variation(seed: int, index: int) -> tuple[Config, Scene]:
-    from loadcam.benchmarks.accuracy import variation_scene
-
     rng = np.random.default_rng(seed)
     for i in range(index + 1):
         cfg, sc, _ = variation_scene(rng, i)

@@ -118,6 +118,7 @@ def test_bridge_process_flies_on_motor_packets_and_streams_fdm(
     b = _bridge(tmp_path, stand_in.pid, fdm_port)
     try:
         assert b.ready["pid"] != stand_in.pid and b.proc is not None
+        assert not b._ring_path.exists()  # mapped on both sides, the name already gone
         assert b.proc.pid == b.ready["pid"]
         b.go(time.monotonic_ns())
         packet, _ = fdm_port.recvfrom(256)  # the first FDM packet
@@ -161,10 +162,13 @@ def test_bridge_stops_the_firmware_when_the_simulator_goes_away(
     b = _bridge(tmp_path, stand_in.pid, fdm_port)
     b.go(time.monotonic_ns())
     fdm_port.recvfrom(256)
+    child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(120)"])
+    b.stop_with([child.pid])  # as the simulator hands it loadcam track and control
     assert b.proc is not None and b.proc.stdin is not None
     b.proc.stdin.close()  # what the kernel does when the simulator dies
     assert b.proc.wait(timeout=30) == 1
     assert stand_in.wait(timeout=30) is not None  # stopped by the bridge
+    assert child.wait(timeout=30) is not None  # and the run's other processes
     b.stats = {}  # nothing left to stop
     b.close()
 

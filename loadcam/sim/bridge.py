@@ -18,9 +18,10 @@ real-time tasks of its own.
   (counted). Each slot carries its sequence number, written last-but-checked (a torn read
   is detected and counted, never used).
 * **Commands in**: JSON lines on stdin: ``{"go": t_start_ns}`` (simulated time 0 is that
-  host instant), ``{"controls": {"held", "push_ned_n", "push_until_ns"}}``, ``{"stop": 1}``.
-  End of stdin (the simulator died) stops the bridge **and the firmware** (its pid is an
-  argument): nothing outlives the run.
+  host instant), ``{"controls": {"held", "push_ned_n", "push_until_ns"}}``,
+  ``{"firmware_pid": pid}`` (after a restart), ``{"stop_with": [pids]}``, ``{"stop": 1}``.
+  End of stdin (the simulator died, even by SIGKILL) stops the bridge, the run's other
+  processes (``stop_with``: SIGINT) **and the firmware**: nothing outlives the run.
 * **Replies out**: JSON lines on stdout: ``{"ready": {...}}`` once bound and scheduled (or
   ``{"error": "one line"}``), ``{"stats": {...}}`` when it stops: FDM packets and rate (the
   average and the lowest of whole one-second windows), gaps between FDM packets, pauses,
@@ -214,15 +215,33 @@ def _reply(out: IO[str], **msg: Any) -> None:
     out.flush()
 
 
-def _stop_firmware(pid: int) -> None:
-    if pid <= 0:
-        return
-    with contextlib.suppress(ProcessLookupError, PermissionError):
-        os.kill(pid, signal.SIGTERM)
-        for _ in range(30):
-            time.sleep(0.1)
-            os.kill(pid, 0)  # raises once it is gone
-        os.kill(pid, signal.SIGKILL)
+def _stop_processes(pids: list[int], first: signal.Signals = signal.SIGTERM) -> None:
+    """``first`` to each, then SIGKILL to what is left after 3 s."""
+    pids = [p for p in pids if p > 0]
+    for pid in pids:
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.kill(pid, first)
+    deadline = time.monotonic() + 3.0
+    while pids and time.monotonic() < deadline:
+        time.sleep(0.1)
+        alive = []
+        for pid in pids:
+            try:
+                os.kill(pid, 0)
+                alive.append(pid)
+            except (ProcessLookupError, PermissionError):
+                pass
+        pids = alive
+    for pid in pids:
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.kill(pid, signal.SIGKILL)
+
+
+def _orphaned(fw_pid: int, others: list[int]) -> None:
+    """The simulator died: stop the firmware and the run's other processes (its
+    ``loadcam track`` / ``loadcam control``: SIGINT, as the simulator would)."""
+    _stop_processes(others, signal.SIGINT)
+    _stop_processes([fw_pid])
 
 
 def run_bridge(
@@ -253,6 +272,7 @@ def run_bridge(
     rng = np.random.default_rng(cfg.sim.seed)
     gust = np.zeros(3)
     held, push, push_until_ns = False, (0.0, 0.0, 0.0), -1
+    others: list[int] = []  # the run's other processes, stopped if the simulator dies
     _reply(out, ready={"pid": os.getpid(), "scheduling": stats.scheduling, "dt_s": dt})
     t0_ns = -1
     while t0_ns < 0:  # wait for the world's start
@@ -266,7 +286,7 @@ def run_bridge(
                 link.close()
                 return 0
         if commands.eof:
-            _stop_firmware(fw_pid)
+            _orphaned(fw_pid, others)
             link.close()
             return 1
     rec = np.zeros(RECORD)
@@ -328,6 +348,8 @@ def run_bridge(
                 push_until_ns = int(c.get("push_until_ns", -1))
             if "firmware_pid" in msg:
                 fw_pid = int(msg["firmware_pid"])
+            if "stop_with" in msg:
+                others = [int(p) for p in msg["stop_with"]]
             if "stop" in msg:
                 stop = "stop command"
         if commands.eof:
@@ -348,7 +370,7 @@ def run_bridge(
     stats.stopped_by = stop
     link.close()
     if commands.eof:
-        _stop_firmware(fw_pid)
+        _orphaned(fw_pid, others)
         return 1
     _reply(out, stats=asdict(stats))
     return 0
@@ -454,6 +476,10 @@ class Bridge:
         )
         log.close()
         msg = self._reply(READY_TIMEOUT_S)
+        # Both sides have it mapped (the bridge opens it before it answers): the name can
+        # go now, so not even a killed run leaves the file behind.
+        with contextlib.suppress(FileNotFoundError):
+            self._ring_path.unlink()
         if "error" in msg:
             raise BridgeError(str(msg["error"]))
         if "ready" not in msg:
@@ -499,6 +525,11 @@ class Bridge:
         """The firmware was started again: the process to stop if the simulator dies."""
         self.firmware_pid = pid
         self._send(firmware_pid=pid)
+
+    def stop_with(self, pids: list[int]) -> None:
+        """Processes of the run that the bridge stops (SIGINT, then SIGKILL) if this
+        process dies: the bridge is the run's dead-man's switch."""
+        self._send(stop_with=list(pids))
 
     def set_controls(
         self, held: bool, push_ned_n: tuple[float, float, float], push_until_ns: int

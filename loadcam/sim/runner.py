@@ -416,6 +416,8 @@ def run_scenario(
         children.append(
             _spawn("control", ["control", "--config", str(cfg_path), "--fc", ccfg.fc.url], out_dir)
         )
+        if sitl_fc is not None and sitl_fc.bridge is not None:
+            sitl_fc.bridge.stop_with([c.proc.pid for c in children])  # if this process dies
         wait_for(
             lambda: track_log.rows > 0,
             READY_TIMEOUT_S,

@@ -95,7 +95,7 @@ control:
   swing_damping_ratio: 0.3  # [0.0..1.0] accel law: closed-loop damping ratio of the pendulum mode
   swing_accel_scale: 1.0  # [0.0..3.0] accel law: scale on the placed swing gains (1 = as placed)
   swing_lead_s: 0.1  # [0.0..0.5] accel law: damp the swing predicted this far ahead (the attitude loop's lag)
-  fc_attitude_omega_rad_s: 0.0  # [0.0..200.0] accel law: the FC's angle-mode response the swing gains are placed on (natural frequency); 0 = an ideal attitude loop (the closed form, control.md)
+  fc_attitude_omega_rad_s: null  # [1.0..200.0] accel law: the FC's angle-mode response the swing gains are placed on (natural frequency); null = an ideal attitude loop (the closed form, control.md)
   fc_attitude_damping: 0.25  # [0.05..3.0] accel law: damping ratio of that angle-mode response
   fc_attitude_delay_s: 0.0  # [0.0..0.3] accel law: delay of that response (RC link + FC)
   attitude_mismatch_m_s2: 1.5  # [0.0..20.0] flag attitude_mismatch and hold the swing term off while the vehicle's acceleration (pose) and the one the FC's attitude gives differ by more than this (low-passed 0.5 s; 1.5 = a horizon ~8 deg off); 0 = no check

@@ -341,12 +341,12 @@ class ControlConfig:
         hi=0.5,
         doc="accel law: damp the swing predicted this far ahead (the attitude loop's lag)",
     )
-    fc_attitude_omega_rad_s: float = key(
-        0.0,
-        lo=0.0,
+    fc_attitude_omega_rad_s: float | None = key(
+        None,
+        lo=1.0,
         hi=200.0,
         doc="accel law: the FC's angle-mode response the swing gains are placed on "
-        "(natural frequency); 0 = an ideal attitude loop (the closed form, control.md)",
+        "(natural frequency); null = an ideal attitude loop (the closed form, control.md)",
     )
     fc_attitude_damping: float = key(
         0.25, lo=0.05, hi=3.0, doc="accel law: damping ratio of that angle-mode response"

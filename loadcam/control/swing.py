@@ -91,9 +91,10 @@ class SwingParams:
         mu = mass_ratio(cfg)
         zeta = c.swing_damping_ratio
         acc = accel_gains(length, mu, c.kp_xy_per_s2, c.kd_xy_per_s, zeta)
-        if acc.zeta_pendulum > 0 and (c.fc_attitude_omega_rad_s > 0 or c.fc_attitude_delay_s > 0):
+        omega = c.fc_attitude_omega_rad_s
+        if acc.zeta_pendulum > 0 and (omega is not None or c.fc_attitude_delay_s > 0):
             att = AttitudeModel(
-                c.fc_attitude_omega_rad_s, c.fc_attitude_damping, c.fc_attitude_delay_s
+                0.0 if omega is None else omega, c.fc_attitude_damping, c.fc_attitude_delay_s
             )
             ka, kr = place_pendulum(
                 length,

@@ -124,9 +124,7 @@ def _cli(*args: str) -> subprocess.CompletedProcess[str]:
         [sys.executable, "-m", "loadcam", "calibrate", *args],
         capture_output=True,
         text=True,
-        # Only a guard against a hang: searching 20 images for a board that is not there
-        # (7x5) takes ~7 s alone and several times that on a loaded 2-core host.
-        timeout=600,
+        timeout=600,  # only a guard against a hang (a loaded 2-core host is slow)
         cwd=ROOT,
     )
 
@@ -153,7 +151,6 @@ def test_cli_writes_a_config_that_loads(tmp_path: Path) -> None:
         (["--board", "9by6"], "--board must be COLSxROWS"),
         (["--board", "2x6"], "at least 3x3 inner corners"),
         (["--square-m", "0"], "square size must be > 0"),
-        (["--board", "7x5"], "the board was found in 0 image(s)"),
         (["--images", "/nonexistent/dir"], "is not a folder"),
         (["--every", "0"], "--every must be >= 1"),
     ],
@@ -165,6 +162,18 @@ def test_cli_bad_input_exits_2_with_one_line(args: list[str], reason: str) -> No
     assert r.returncode == 2
     last = r.stderr.strip().splitlines()[-1]
     assert last.startswith("loadcam calibrate: ") and reason in last, r.stderr
+
+
+def test_cli_wrong_board_size_exits_2(tmp_path: Path) -> None:
+    """A board given with the wrong inner-corner count is found in no image. Five views
+    (the minimum) rather than all 20: searching for a board that is not there is the slow
+    path of cv2.findChessboardCorners."""
+    for p in [p for p in image_files(CALIB / "images") if p.name.startswith("board")][:5]:
+        shutil.copy(p, tmp_path / p.name)
+    r = _cli("--images", str(tmp_path), "--board", "7x5", "--square-m", "0.025")
+    assert r.returncode == 2
+    last = r.stderr.strip().splitlines()[-1]
+    assert last.startswith("loadcam calibrate: the board was found in 0 image(s)"), r.stderr
 
 
 def test_cli_too_few_images_exits_2(tmp_path: Path) -> None:

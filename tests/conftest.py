@@ -5,6 +5,12 @@ from __future__ import annotations
 import socket
 
 import pytest
+from hypothesis import settings
+
+# Tests never assert wall-clock times (docs/DEVELOPING.md), and a per-example deadline is
+# one: on a loaded host (or with `-n 2`) it fails tests whose logic is right.
+settings.register_profile("loadcam", deadline=None)
+settings.load_profile("loadcam")
 
 
 def free_port() -> int:

@@ -126,7 +126,7 @@ def test_text_output_is_one_line_per_check(
     cfg = _config(tmp_path, None)
     code = main(["doctor", "--config", str(cfg), "--fc", f"tcp://127.0.0.1:{port}"])
     lines = capsys.readouterr().out.strip().splitlines()
-    assert code == 0  # WARNs only: camera not checked, no gateway
+    assert code == 0, "\n".join(lines)  # WARNs only: camera not checked, no gateway
     assert all(line.split()[0] in ("OK", "WARN", "FAIL") for line in lines[:-1])
     assert any(line.startswith("WARN  camera") and "fix: give --source" in line for line in lines)
     assert lines[-1].startswith("doctor: ") and "0 FAIL" in lines[-1]

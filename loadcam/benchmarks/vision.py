@@ -107,6 +107,10 @@ def bench_size(width: int, height: int, quick: bool) -> dict[str, Any]:
         "frames": len(frames),
         "calls_per_variant": len(times["baseline"]),
         "median_us": {k: round(v, 1) for k, v in med.items()},
+        # the median hides the cluttered frames (dark distractors of the load's size cost
+        # the scoring and the tail cut): the 90th percentile and the mean too
+        "p90_us": {k: round(float(np.percentile(v, 90)), 1) for k, v in times.items()},
+        "mean_us": {k: round(statistics.fmean(v), 1) for k, v in times.items()},
         "found": found,
         "ratio_full_vs_baseline": round(med["detect_full"] / base, 3),
         "ratio_full_hsv_vs_baseline_hsv": round(med["detect_full_hsv"] / med["baseline_hsv"], 3),
@@ -133,7 +137,10 @@ def run(quick: bool = False) -> dict[str, Any]:
                 f"({r['speedup_roi_vs_baseline']:.1f}x faster, target >= 4), geometry {m['geometry']:.1f} µs, "
                 f"tracker {m['tracker']:.0f} µs per frame; with an HSV range: baseline "
                 f"{m['baseline_hsv']:.0f} µs, full {m['detect_full_hsv']:.0f} µs "
-                f"(x{r['ratio_full_hsv_vs_baseline_hsv']:.2f})",
+                f"(x{r['ratio_full_hsv_vs_baseline_hsv']:.2f}); p90 baseline "
+                f"{r['p90_us']['baseline']:.0f} / full {r['p90_us']['detect_full']:.0f} / ROI "
+                f"{r['p90_us']['detect_roi']:.0f} µs, mean {r['mean_us']['baseline']:.0f} / "
+                f"{r['mean_us']['detect_full']:.0f} / {r['mean_us']['detect_roi']:.0f} µs",
                 flush=True,
             )
             out[f"{width}x{height}"] = r

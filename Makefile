@@ -21,8 +21,11 @@ typecheck: $(STAMP)
 
 # Two workers, one test file each at a time (module fixtures are built once; a file's
 # tests share its ports and processes); tests/conftest.py keeps their free ports apart.
+# Tests marked `realtime` judge a flight flown on the wall clock: they run afterwards,
+# alone, so the other worker's load cannot starve the simulated vehicle.
 pytest: $(STAMP)
-	$(BIN)/python -m pytest -q -n 2 --dist loadfile
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile -m "not realtime"
+	$(BIN)/python -m pytest -q -m realtime
 
 test: lint typecheck pytest
 

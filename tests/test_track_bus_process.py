@@ -75,6 +75,7 @@ def recorded(n: int) -> list[tuple[dict, bytes]]:
 
 
 @pytest.mark.slow
+@pytest.mark.realtime  # an unpaced burst: what arrives depends on the host's load
 def test_recording_to_a_subscriber_in_another_process(tmp_path):
     """Every frame's load message arrives, in order, identical to --jsonl but for t_ns."""
     port = free_port()

@@ -183,12 +183,7 @@ def run(args: argparse.Namespace) -> int:
             raise CliError(f"--recompute: cannot read the logs in {out}: {exc}") from exc
         rep = build_report(cfg, have, out, results, plots=not args.no_plots)
         rep["driver"] = "recomputed from the logs"
-        print(report.format_report(rep))
-        print(report.format_legend(rep))
-        print(report.describe_outputs(rep, command_prefix()))
-        if args.report_json:
-            write_report_json(args.report_json, rep)
-        return 0
+        return _print_report(rep, args.report_json)
     try:
         with interrupt_on_sigterm():
             rep = run_many(
@@ -206,12 +201,7 @@ def run(args: argparse.Namespace) -> int:
     except runner.SimError as exc:
         print(f"loadcam sim: {exc}", file=sys.stderr)
         return 1
-    print(report.format_report(rep))
-    print(report.format_legend(rep))
-    print(report.describe_outputs(rep, command_prefix()))
-    if args.report_json:
-        write_report_json(args.report_json, rep)
-    return 0
+    return _print_report(rep, args.report_json)
 
 
 def _attitude_response(args: argparse.Namespace, cfg: Config, out: Path) -> int:
@@ -268,4 +258,14 @@ def _run_sweep(args: argparse.Namespace, cfg: Config, out: Path) -> int:
         f"wrote {out / 'sweep.csv'}, {out / 'sweep.md'}"
         + ("" if args.no_plots else f", {out / 'sweep.png'}")
     )
+    return 0
+
+
+def _print_report(rep: dict[str, Any], report_json: str | None) -> int:
+    """The report, its legend and where the outputs are; the JSON too with --report-json."""
+    print(report.format_report(rep))
+    print(report.format_legend(rep))
+    print(report.describe_outputs(rep, command_prefix()))
+    if report_json:
+        write_report_json(report_json, rep)
     return 0

@@ -49,12 +49,13 @@ from loadcam.errors import CliError
 from loadcam.msp import (
     MspClient,
     MspError,
-    MspErrorReply,
     RcCommand,
     attitude_from_msp,
     fcsettings,
     parse_url,
 )
+from loadcam.msp.messages import firmware_name
+from loadcam.msp.replies import ReplyReader
 
 LEVELS = ("OK", "WARN", "FAIL")
 # Stick values of the receiver probe: distinct, so a permuted channel order is recognisable;
@@ -63,6 +64,10 @@ PROBE_RC_US = (1511, 1489, 1522, 1000)
 PROBE_S = 0.8  # Betaflight clears RXLOSS ~0.5 s after valid RC starts (measured, SITL)
 PROBE_HZ = 50.0
 LEVEL_LIMIT_DEG = 25.0
+FC_REPLY_FIX = (
+    "the FC answered in a layout loadcam cannot read: check the firmware version "
+    "(docs/fc-setup.md), the baud rate and the cable"
+)
 
 # How to clear each Betaflight arming-disable flag (names from loadcam.msp.messages).
 ARMING_FIXES: dict[str, str] = {
@@ -298,18 +303,19 @@ def _fc_rcmap(rcmap: str, sent: tuple[int, ...], seen: tuple[int, ...]) -> str:
     return "".join(fc_map)
 
 
-def _probe_receiver(client: Any, rcmap: str) -> Check:
+def _probe_receiver(client: Any, rcmap: str, read: ReplyReader) -> Check:
 
     roll, pitch, yaw, thr = PROBE_RC_US
     cmd = RcCommand(roll=roll, pitch=pitch, yaw=yaw, throttle=thr, aux=(1000, 1000, 1000, 1000))
     end = time.monotonic() + PROBE_S
-    try:
-        while time.monotonic() < end:
-            client.set_raw_rc(cmd)
-            time.sleep(1.0 / PROBE_HZ)
-        seen = tuple(client.rc().channels_us[:4])
-    except MspError as exc:
-        return _fail("receiver", f"SET_RAW_RC / MSP_RC failed: {exc}", "see the fc link line")
+    while time.monotonic() < end:
+        if not read.call("MSP_SET_RAW_RC", lambda: client.set_raw_rc(cmd)):
+            return _fail("receiver", f"SET_RAW_RC not acknowledged: {read.last}", FC_REPLY_FIX)
+        time.sleep(1.0 / PROBE_HZ)
+    rc = read.get("MSP_RC", client.rc)
+    if rc is None:
+        return _fail("receiver", f"MSP_RC not read: {read.last}", FC_REPLY_FIX)
+    seen = tuple(rc.channels_us[:4])
     sent = (roll, pitch, yaw, thr)
     if seen == sent:
         return _ok(
@@ -325,29 +331,71 @@ def _probe_receiver(client: Any, rcmap: str) -> Check:
         )
     return _fail(
         "receiver",
-        f"the FC ignores SET_RAW_RC: sent {sent}, MSP_RC reads {seen}",
+        f"the FC ignores SET_RAW_RC: sent {sent}, MSP_RC reads {seen}"
+        + (" (no channels: the receiver is not MSP)" if not seen else ""),
         "set the receiver to MSP (Betaflight: Receiver tab 'MSP (control via MSP port)' / "
         "`set serialrx_provider`+`feature RX_MSP`; iNAV: `set receiver_type = MSP`), see docs/fc-setup.md",
     )
 
 
-def _fc_settings(client: Any, cfg: Config) -> list[Check]:
+def _fc_settings(client: Any, cfg: Config, variant: str, read: ReplyReader) -> list[Check]:
     """Receiver mode, ANGLE on a driven AUX range, angle_limit, rates and the MSP rate
     against the config (loadcam/msp/fcsettings.py); Betaflight only."""
-    try:
-        variant = client.fc_variant().identifier
-    except Exception:
-        variant = "?"
     if variant != "BTFL":
         return [_warn("fc settings", f"not checked on {variant} (Betaflight's MSP layouts only)")]
-    found = fcsettings.read_settings(client)
+    found = fcsettings.read_settings(client, read)
     return [
         Check(name, level, msg, fix) for name, level, msg, fix in fcsettings.problems(found, cfg)
     ]
 
 
-def check_fc(url: str, cfg: Config, timeout_s: float = 1.0) -> list[Check]:
+def _fc_link_line(url: str, variant: str, version: Any, api: Any) -> Check:
+    line = f"{url}: {firmware_name(variant)} {version or '?'} ({variant}, MSP API {api})"
+    if variant in ("BTFL", "INAV"):
+        return _ok("fc link", line)
+    return _warn(
+        "fc link", line + ": not Betaflight or iNAV", "loadcam is tested against BTFL and INAV"
+    )
 
+
+def _attitude_check(att_msg: Any, read: ReplyReader) -> Check:
+    if att_msg is None:
+        return _fail("attitude", f"not read: {read.last}", FC_REPLY_FIX)
+    att = attitude_from_msp(att_msg)
+    tilt = max(abs(math.degrees(att.roll)), abs(math.degrees(att.pitch)))
+    att_text = f"roll {math.degrees(att.roll):+.1f}° pitch {math.degrees(att.pitch):+.1f}° yaw {math.degrees(att.yaw):.0f}°"
+    if tilt > LEVEL_LIMIT_DEG:
+        return _warn(
+            "attitude",
+            f"{att_text}: tilted more than {LEVEL_LIMIT_DEG:.0f}°",
+            "set the vehicle down level",
+        )
+    return _ok("attitude", att_text)
+
+
+def _arming_check(status: Any) -> Check:
+    names = status.arming_disable_names
+    if status.armed:
+        return _warn(
+            "arming", "the FC is ARMED: the receiver probe is skipped", "disarm to run every check"
+        )
+    if names is None:
+        return _warn("arming", "this firmware does not report arming-disable flags")
+    blocking = [n for n in names if n not in IDLE_FLAGS]
+    if blocking:
+        return _fail(
+            "arming",
+            f"arming disabled by: {', '.join(names)}",
+            "; ".join(f"{n}: {ARMING_FIXES.get(n, 'see Betaflight docs')}" for n in blocking),
+        )
+    idle = f" (while no RC is streamed: {', '.join(names)})" if names else ""
+    return _ok("arming", f"nothing but the RC link blocks arming{idle}")
+
+
+def check_fc(url: str, cfg: Config, timeout_s: float = 1.0) -> list[Check]:
+    """The flight-controller checks. Every reply the FC refuses, sends too short, or that
+    the parser drops fails the check that needed it with the reason, and is counted in a
+    last ``fc replies`` FAIL line (loadcam/msp/replies.py)."""
     try:
         parse_url(url)
     except MspError as exc:
@@ -357,6 +405,7 @@ def check_fc(url: str, cfg: Config, timeout_s: float = 1.0) -> list[Check]:
     except MspError as exc:
         return [_fail("fc link", f"{url}: {exc}", "check the URL")]
     out: list[Check] = []
+    read = ReplyReader()
     try:
         if client.link_state != "up":
             return [
@@ -373,85 +422,26 @@ def check_fc(url: str, cfg: Config, timeout_s: float = 1.0) -> list[Check]:
             return [
                 _fail(
                     "fc link",
-                    f"{url} opened but the FC does not answer MSP: {exc}",
+                    f"{url} opened but the FC does not answer MSP_API_VERSION: {exc}",
                     "wrong baud rate, or MSP is not enabled on that UART (Betaflight Ports tab)",
                 )
             ]
-        try:
-            variant = client.fc_variant().identifier
-        except MspErrorReply:
-            variant = "?"
-        try:
-            version = str(client.fc_version())
-        except MspErrorReply:
-            version = "?"
-        line = f"{url}: {variant} {version} (MSP API {api})"
-        if variant in ("BTFL", "INAV"):
-            out.append(_ok("fc link", line))
+        variant_msg = read.get("MSP_FC_VARIANT", client.fc_variant)
+        variant = variant_msg.identifier if variant_msg is not None else "?"
+        out.append(_fc_link_line(url, variant, read.get("MSP_FC_VERSION", client.fc_version), api))
+        out.append(_attitude_check(read.get("MSP_ATTITUDE", client.attitude), read))
+        status = read.get("MSP_STATUS", client.status)
+        if status is None:
+            out.append(_fail("arming", f"MSP_STATUS not read: {read.last}", FC_REPLY_FIX))
         else:
-            out.append(
-                _warn(
-                    "fc link",
-                    line + ": not Betaflight or iNAV",
-                    "loadcam is tested against BTFL and INAV",
-                )
-            )
-
-        att = attitude_from_msp(client.attitude())
-        tilt = max(abs(math.degrees(att.roll)), abs(math.degrees(att.pitch)))
-        att_text = f"roll {math.degrees(att.roll):+.1f}° pitch {math.degrees(att.pitch):+.1f}° yaw {math.degrees(att.yaw):.0f}°"
-        if tilt > LEVEL_LIMIT_DEG:
-            out.append(
-                _warn(
-                    "attitude",
-                    f"{att_text}: tilted more than {LEVEL_LIMIT_DEG:.0f}°",
-                    "set the vehicle down level",
-                )
-            )
-        else:
-            out.append(_ok("attitude", att_text))
-
-        try:
-            status = client.status()
-        except MspErrorReply as exc:
-            status = None
-            out.append(_warn("arming", f"MSP_STATUS refused: {exc}"))
-        if status is not None:
-            names = status.arming_disable_names
+            out.append(_arming_check(status))
             if status.armed:
-                out.append(
-                    _warn(
-                        "arming",
-                        "the FC is ARMED: the receiver probe is skipped",
-                        "disarm to run every check",
-                    )
-                )
                 return out
-            if names is None:
-                out.append(_warn("arming", "this firmware does not report arming-disable flags"))
-            else:
-                blocking = [n for n in names if n not in IDLE_FLAGS]
-                if blocking:
-                    out.append(
-                        _fail(
-                            "arming",
-                            f"arming disabled by: {', '.join(names)}",
-                            "; ".join(
-                                f"{n}: {ARMING_FIXES.get(n, 'see Betaflight docs')}"
-                                for n in blocking
-                            ),
-                        )
-                    )
-                else:
-                    idle = f" (while no RC is streamed: {', '.join(names)})" if names else ""
-                    out.append(_ok("arming", f"nothing but the RC link blocks arming{idle}"))
-        out.extend(_fc_settings(client, cfg))
-        out.append(_probe_receiver(client, cfg.control.rcmap))
+        out.extend(_fc_settings(client, cfg, variant, read))
+        out.append(_probe_receiver(client, cfg.control.rcmap, read))
         if status is not None and status.arming_disable_names is not None:
-            try:
-                after = client.status().arming_disable_names or []
-            except MspError:
-                after = []
+            again = read.get("MSP_STATUS", client.status)
+            after = (again.arming_disable_names or []) if again is not None else []
             if "RXLOSS" in after and out[-1].level == "OK":
                 out.append(
                     _warn(
@@ -466,6 +456,10 @@ def check_fc(url: str, cfg: Config, timeout_s: float = 1.0) -> list[Check]:
         )
     finally:
         client.close()
+        if read.problems:
+            out.append(
+                _fail("fc replies", f"{read.summary()}: {'; '.join(read.problems)}", FC_REPLY_FIX)
+            )
     return out
 
 

@@ -74,7 +74,7 @@ def test_json_against_a_tcp_fc(fc: SimFlightController) -> None:
 def test_text_output_over_a_pty(fc: SimFlightController) -> None:
     out = _fc_info("--fc", f"serial://{fc.serve_pty()}", "--timeout", "5")
     assert out.returncode == 0, out.stderr
-    assert "BTFL 4.5.1 (MSP API 1.46)" in out.stdout
+    assert "firmware           Betaflight 4.5.1 (BTFL, MSP API 1.46)" in out.stdout
     assert "arming disabled by: RXLOSS" in out.stdout
     assert "roll -5.0°  pitch +7.5° (nose up +)  yaw +90.0°" in out.stdout
 

@@ -73,10 +73,20 @@ def test_betaflight_defaults_fail_with_fixes() -> None:
     assert set(verdicts(good).values()) == {"OK"}
 
 
-def test_not_readable_is_a_warning_not_a_pass() -> None:
-    missing = {k: None for k in ("features", "mode_ranges", "angle_limit_deg", "rates")}
-    missing["serial_update_rate_hz"] = None
-    assert set(verdicts(missing).values()) == {"WARN"}
+def test_not_readable_fails_but_a_setting_the_firmware_lacks_warns() -> None:
+    # A reply loadcam cannot read leaves the check unproven: FAIL, with the reason.
+    missing: dict[str, object] = {
+        k: None
+        for k in ("features", "mode_ranges", "angle_limit_deg", "rates", "serial_update_rate_hz")
+    }
+    missing.update({f"{k}_error": f"{k} was odd" for k in list(missing)})
+    assert set(verdicts(missing).values()) == {"FAIL"}
+    assert "not read: rates was odd" in [r[2] for r in fs.problems(missing, cfg())]
+    # MSP2_CLI_SETTING came with API 1.48: refused by an older firmware is a WARN.
+    old = dict(missing, api=(1, 46), serial_update_rate_hz_refused=True)
+    assert verdicts(old)["msp rate"] == "WARN"
+    new = dict(old, api=(1, 49))
+    assert verdicts(new)["msp rate"] == "FAIL"
 
 
 def test_cli_setting_request_and_answer() -> None:

@@ -16,6 +16,7 @@ from loadcam.msp.firmware import (
     arming_flag_table,
     raw_imu_units,
 )
+from loadcam.msp.messages import FcVersion
 
 
 def test_the_arm_switch_is_the_last_bit_of_every_table() -> None:
@@ -90,3 +91,35 @@ def test_raw_imu_units_per_release() -> None:
     assert imu.acc_g(new) == pytest.approx((0.0, 0.0, 1.0))  # scale unknown: normalised
     assert new.acc_counts_per_g is None and old.acc_counts_per_g == 512
     assert RawImu((0, 0, 512), (0, 0, 0), (0, 0, 0)).acc_g(old)[2] == 1.0
+
+
+def test_inav_raw_imu_is_deg_s_and_512_per_g() -> None:
+    # iNAV fc_msp.c: acc = accADCf (g) * 512, gyro = lrintf(gyroADCf) (deg/s).
+    units = raw_imu_units("INAV", (2, 5))
+    imu = RawImu((0, 0, 512), (10, -3, 0), (0, 0, 0))
+    assert imu.gyro_deg_s(units) == (10.0, -3.0, 0.0)
+    assert imu.acc_g(units) == (0.0, 0.0, 1.0)
+    assert "not checked" not in units.text
+    assert "not checked" in raw_imu_units("EMUF", (1, 40)).text
+
+
+@pytest.mark.parametrize(
+    "wire,shown",
+    [
+        # Betaflight 2026.12.0-alpha SITL, MSP API 1.49: recorded from the firmware.
+        ("1a0c000f323032362e31322e302d616c706861", "2026.12.0-alpha"),
+        # The 3-byte shape Betaflight keeps for HD VTX ports (msp.c): year since 2000.
+        ("1a0c00", "2026.12.0"),
+        # Betaflight 4.5.5 and iNAV (major, minor, patch; 3 bytes).
+        ("040505", "4.5.5"),
+        ("080001", "8.0.1"),
+        # A string that runs past the payload or is not printable: the numbers.
+        ("1a0c000f3230", "2026.12.0"),
+        ("1a0c0002ff01", "2026.12.0"),
+    ],
+)
+def test_fc_version_shows_the_release_name(wire: str, shown: str) -> None:
+    version = FcVersion.decode(bytes.fromhex(wire))
+    assert str(version) == shown
+    if len(wire) > 6 and version.text is not None:
+        assert version.encode() == bytes.fromhex(wire)

@@ -5,8 +5,14 @@
     loadcam fc-info --fc sim --watch --count 20
 
 Attitude is printed in loadcam's convention (pitch positive nose up, docs/design.md §2), RC in
-the FC's internal order (roll, pitch, yaw, throttle, aux…). A port that stays silent ends
-the command with a one-line reason and exit code 2 within ``--timeout``.
+the FC's internal order (roll, pitch, yaw, throttle, aux…).
+
+Exit codes: 0 every reply was read; 1 the report is printed but some replies could not be
+read (refused with an MSP error, too short, dropped by the parser as oversized or
+corrupt, or missing): each one is a ``not read`` line (``problems`` and ``odd_replies``
+with ``--json``); 2 no report at all, with a one-line reason — the port cannot be opened,
+stays silent for ``--timeout``, or will not say its MSP API version. With ``--watch`` the
+exit code is 1 when any attitude line was an error, and stderr counts them.
 """
 
 from __future__ import annotations
@@ -17,14 +23,14 @@ import json
 import math
 import sys
 import time
-from collections.abc import Callable
 from typing import Any, TypeVar
 
 from loadcam.config import load_config
 from loadcam.errors import CliError
 from loadcam.msp.client import MspClient, client_from_config
 from loadcam.msp.errors import MspDecodeError, MspError, MspErrorReply, MspLinkDown, MspTimeout
-from loadcam.msp.messages import Status, attitude_from_msp
+from loadcam.msp.messages import Status, attitude_from_msp, firmware_name
+from loadcam.msp.replies import ReplyReader
 from loadcam.msp.transport import parse_url, url_forms
 
 T = TypeVar("T")
@@ -63,17 +69,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _deg(rad: float) -> float:
     return round(math.degrees(rad), 1)
-
-
-def _optional(fn: Callable[[], T], problems: list[str]) -> T | None:
-    """A query the firmware may refuse (``!``) or answer in a layout loadcam cannot read
-    (too short): None, with the reason added to ``problems``, instead of failing the
-    command. Timeouts and a lost link still end it."""
-    try:
-        return fn()
-    except (MspErrorReply, MspDecodeError) as exc:
-        problems.append(str(exc))
-        return None
 
 
 def _status_text(status: Status | None) -> str:
@@ -117,21 +112,24 @@ def _open(args: argparse.Namespace) -> MspClient:
 
 def _info(client: MspClient) -> dict[str, Any]:
     """Everything fc-info shows. Only MSP_API_VERSION must be answered; any other reply the
-    firmware refuses or sends too short is reported as not available, with the reason in
-    ``problems``."""
-    problems: list[str] = []
+    firmware refuses, sends too short, or that the parser drops is reported as not
+    available, with the reason in ``problems``."""
+    read = ReplyReader()
     api = client.api_version()
-    variant = _optional(client.fc_variant, problems)
-    version = _optional(client.fc_version, problems)
-    status = _optional(client.status, problems)
-    att_msg = _optional(client.attitude, problems)
+    variant = read.get("MSP_FC_VARIANT", client.fc_variant)
+    version = read.get("MSP_FC_VERSION", client.fc_version)
+    status = read.get("MSP_STATUS", client.status)
+    att_msg = read.get("MSP_ATTITUDE", client.attitude)
     att = attitude_from_msp(att_msg) if att_msg is not None else None
-    alt = _optional(client.altitude, problems)
-    rc = _optional(client.rc, problems)
+    alt = read.get("MSP_ALTITUDE", client.altitude)
+    rc = read.get("MSP_RC", client.rc)
+    ident = variant.identifier if variant else None
     return {
         "url": client.name,
-        "variant": variant.identifier if variant else None,
+        "variant": ident,
+        "firmware": f"{firmware_name(ident)} {version}" if version else None,
         "fc_version": str(version) if version else None,
+        "fc_version_bytes": [version.major, version.minor, version.patch] if version else None,
         "api_version": str(api),
         "armed": status.armed if status else None,
         "arming_disable_flags": status.arming_disable_names if status else None,
@@ -140,7 +138,8 @@ def _info(client: MspClient) -> dict[str, Any]:
         "vario_m_s": alt.vario_m_s if alt else None,
         "rc_us": list(rc.channels_us) if rc else None,
         "status_text": _status_text(status),
-        "problems": problems,
+        "problems": read.problems,
+        "odd_replies": dict(read.kinds),
         "link_state": client.link_state,
         "counters": client.counters,
     }
@@ -159,6 +158,14 @@ def _rc_text(rc: list[int] | None) -> str:
     return text
 
 
+def _firmware_text(info: dict[str, Any]) -> str:
+    """``Betaflight 2026.12.0-alpha (BTFL, MSP API 1.49)``: the release name a user knows,
+    the variant's identifier and the MSP API version."""
+    name = firmware_name(info["variant"])
+    version = info["fc_version"] or "?"
+    return f"{name} {version} ({info['variant'] or '?'}, MSP API {info['api_version']})"
+
+
 def _print_info(info: dict[str, Any]) -> None:
     alt = (
         "not reported"
@@ -172,7 +179,7 @@ def _print_info(info: dict[str, Any]) -> None:
         att = f"roll {r:+.1f}°  pitch {p:+.1f}° (nose up +)  yaw {y:+.1f}°"
     lines = [
         f"flight controller  {info['url']}",
-        f"variant            {info['variant'] or '?'} {info['fc_version'] or '?'} (MSP API {info['api_version']})",
+        f"firmware           {_firmware_text(info)}",
         f"status             {info['status_text']}",
         f"attitude           {att}",
         f"altitude           {alt}",
@@ -184,28 +191,37 @@ def _print_info(info: dict[str, Any]) -> None:
 
 def _watch(client: MspClient, args: argparse.Namespace) -> int:
     period = 1.0 / args.rate
-    n = 0
+    n = failed = 0
     next_t = time.monotonic()
-    while args.count is None or n < args.count:
-        try:
-            att = client.attitude_loadcam()
-            line: dict[str, Any] = {
-                "attitude_deg": [_deg(att.roll), _deg(att.pitch), _deg(att.yaw)]
-            }
-        except (MspTimeout, MspLinkDown, MspErrorReply, MspDecodeError) as exc:
-            line = {"error": str(exc)}
-        line["link_state"] = client.link_state
-        if args.json:
-            print(json.dumps(line), flush=True)
-        elif "error" in line:
-            print(f"no attitude: {line['error']}", flush=True)
-        else:
-            r, p, y = line["attitude_deg"]
-            print(f"roll {r:+6.1f}°  pitch {p:+6.1f}°  yaw {y:+6.1f}°", flush=True)
-        n += 1
-        next_t += period
-        time.sleep(max(0.0, next_t - time.monotonic()))
-    return 0
+    try:
+        while args.count is None or n < args.count:
+            failed += _watch_line(client, args)
+            n += 1
+            next_t += period
+            time.sleep(max(0.0, next_t - time.monotonic()))
+    except KeyboardInterrupt:
+        pass
+    if failed:
+        print(f"fc-info: {failed} of {n} attitude reads failed", file=sys.stderr, flush=True)
+    return 1 if failed else 0
+
+
+def _watch_line(client: MspClient, args: argparse.Namespace) -> int:
+    """Print one attitude line; 1 when it was an error."""
+    try:
+        att = client.attitude_loadcam()
+        line: dict[str, Any] = {"attitude_deg": [_deg(att.roll), _deg(att.pitch), _deg(att.yaw)]}
+    except (MspTimeout, MspLinkDown, MspErrorReply, MspDecodeError) as exc:
+        line = {"error": str(exc)}
+    line["link_state"] = client.link_state
+    if args.json:
+        print(json.dumps(line), flush=True)
+    elif "error" in line:
+        print(f"no attitude: {line['error']}", flush=True)
+    else:
+        r, p, y = line["attitude_deg"]
+        print(f"roll {r:+6.1f}°  pitch {p:+6.1f}°  yaw {y:+6.1f}°", flush=True)
+    return 1 if "error" in line else 0
 
 
 def run(args: argparse.Namespace) -> int:
@@ -213,20 +229,21 @@ def run(args: argparse.Namespace) -> int:
     client = _open(args)
     try:
         if args.watch:
-            try:
-                return _watch(client, args)
-            except KeyboardInterrupt:
-                return 0
+            return _watch(client, args)
         if args.timeout > 1.0:  # progress on work that may take more than a second
             print(
                 f"asking {client.name} (up to {args.timeout:g} s)...", file=sys.stderr, flush=True
             )
         try:
             info = _info(client)
-        except MspTimeout:
+        except MspTimeout as exc:
+            why = (
+                exc.dropped
+                if exc.dropped
+                else "FC powered? right port and baud? MSP enabled on that UART?"
+            )
             raise CliError(
-                f"no reply from {client.name} within {args.timeout:g} s "
-                "(FC powered? right port and baud? MSP enabled on that UART?)"
+                f"no reply from {client.name} to MSP_API_VERSION within {args.timeout:g} s ({why})"
             ) from None
         except MspError as exc:
             raise CliError(str(exc)) from None
@@ -235,7 +252,7 @@ def run(args: argparse.Namespace) -> int:
             print(json.dumps(info), flush=True)
         else:
             _print_info(info)
-        return 0
+        return 1 if info["problems"] else 0
     finally:
         client.close()
         sys.stdout.flush()

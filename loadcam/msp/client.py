@@ -275,6 +275,7 @@ class MspClient:
         with self._lock:
             self._ensure_link()
             self._counts["requests"] += 1
+            rejected_before = {r: self._parser.counters[r] for r in REJECT_REASONS}
             for _attempt in range(self.retries + 1):
                 self._drain()
                 self._write(data, frames)
@@ -293,9 +294,14 @@ class MspClient:
             self._silent_requests += 1
             names = ", ".join(command_name(c) for c in sorted(want))
             reason = f"no reply from {self.name} to {names} after {self.retries + 1} tries of {self.timeout_s:g} s"
+            dropped = _dropped_text(
+                self._parser.counters, rejected_before, self._parser.max_payload
+            )
+            if dropped:
+                reason += f" ({dropped})"
             if self.down_after and self._silent_requests >= self.down_after:
                 self._mark_down(f"silent for {self._silent_requests} requests")
-            raise MspTimeout(reason)
+            raise MspTimeout(reason, dropped)
 
     @staticmethod
     def _check(frame: MspFrame, counts: dict[str, int]) -> bytes:
@@ -462,6 +468,27 @@ class MspClient:
             "last_error": self._last_error,
             "counters": self.counters,
         }
+
+
+def _dropped_text(now: dict[str, int], before: dict[str, int], limit: int) -> str:
+    """What the parser threw away since ``before``, in words: a reply that was sent but
+    could not be accepted (over ``max_payload``, bad checksum) times out like silence, and
+    the timeout should say which it was."""
+    parts = [
+        f"{now[r] - before[r]} {_DROP_WORDS.get(r, r).format(limit=limit)}"
+        for r in REJECT_REASONS
+        if r != "garbage_bytes" and now[r] > before[r]
+    ]
+    return "frames dropped: " + ", ".join(parts) if parts else ""
+
+
+_DROP_WORDS = {
+    "oversize": "with a payload over the {limit}-byte limit (fc.max_payload)",
+    "bad_checksum": "with a bad checksum",
+    "bad_crc": "with a bad CRC",
+    "bad_tunnel": "with a bad v2-over-v1 tunnel",
+    "bad_header": "with a bad header",
+}
 
 
 def client_from_config(config: Any, url: str | Transport | None = None) -> MspClient:

@@ -20,7 +20,13 @@ class MspUrlError(MspError, ValueError):
 
 
 class MspTimeout(MspError):
-    """No matching reply within the timeout, after every retry."""
+    """No matching reply within the timeout, after every retry. ``dropped`` says what the
+    parser threw away meanwhile (e.g. ``frames dropped: 3 with a payload over the 4096-byte
+    limit``): empty when the FC was silent, else it answered in frames loadcam refused."""
+
+    def __init__(self, message: str, dropped: str = "") -> None:
+        super().__init__(message)
+        self.dropped = dropped
 
 
 class MspLinkDown(MspError):

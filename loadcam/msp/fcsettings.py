@@ -37,13 +37,15 @@ import struct
 from dataclasses import dataclass
 from typing import Any
 
-from loadcam.msp.errors import MspError
+from loadcam.msp.errors import MspDecodeError
+from loadcam.msp.messages import Cmd
+from loadcam.msp.replies import ReplyReader
 
-FEATURE_CONFIG = 36
-MODE_RANGES = 34
-PID_ADVANCED = 94
-RC_TUNING = 111
-CLI_SETTING = 0x3010
+FEATURE_CONFIG = Cmd.FEATURE_CONFIG
+MODE_RANGES = Cmd.MODE_RANGES
+PID_ADVANCED = Cmd.PID_ADVANCED
+RC_TUNING = Cmd.RC_TUNING
+CLI_SETTING = Cmd.CLI_SETTING
 
 RECEIVER_FEATURES = {  # Betaflight src/main/config/feature.h
     0: "RX_PPM",
@@ -148,25 +150,57 @@ def cli_setting_request(name: str) -> bytes:
 
 def parse_cli_setting(name: str, payload: bytes) -> str:
     """``serial_update_rate_hz = 1000`` -> ``1000``."""
-    text = payload.split(b"\0", 1)[0].decode("ascii", "replace").strip()
+    text = payload.split(b"\0", 1)[0].decode("ascii", "replace").strip(_BLANKS)
     key, sep, value = text.partition("=")
-    if not sep or key.strip() != name:
+    if not sep or key.strip(_BLANKS) != name or not value.strip(_BLANKS):
         raise ValueError(f"MSP2_CLI_SETTING {name}: unexpected answer {text!r}")
-    return value.strip()
+    return value.strip(_BLANKS)
 
 
-def read_settings(client: Any) -> dict[str, Any]:
+_BLANKS = " \t\r\n"  # what the CLI prints around a value (str.strip() would take more)
+
+
+def parse_cli_int(name: str, payload: bytes) -> int:
+    """An integer setting's value; anything but digits is an unexpected answer."""
+    value = parse_cli_setting(name, payload)
+    if not value.isascii() or not value.isdigit():
+        raise ValueError(f"MSP2_CLI_SETTING {name}: {value!r} is not a whole number")
+    return int(value)
+
+
+SETTING_COMMANDS = {  # settings key -> the MSP message that carries it (its name in problems)
+    "features": "MSP_FEATURE_CONFIG",
+    "mode_ranges": "MSP_MODE_RANGES",
+    "angle_limit_deg": "MSP_PID_ADVANCED",
+    "rates": "MSP_RC_TUNING",
+    "serial_update_rate_hz": "MSP2_CLI_SETTING serial_update_rate_hz",
+}
+CLI_SETTING_API = (1, 48)  # the first MSP API with MSP2_CLI_SETTING
+
+
+def read_settings(client: Any, reader: ReplyReader | None = None) -> dict[str, Any]:
     """Every setting this module knows, read from a connected :class:`MspClient`; a value
-    the firmware refuses or sends in a layout this module cannot read is an ``error``
-    string under its name instead."""
-    out: dict[str, Any] = {}
+    the firmware refuses, sends in a layout this module cannot read, or does not send is
+    None with a one-line ``<key>_error`` (and ``<key>_refused`` for an MSP error reply);
+    ``reader`` collects and counts those odd replies."""
+    read = reader if reader is not None else ReplyReader()
+    out: dict[str, Any] = {"api": client.known_api()}
 
     def ask(key: str, command: int, decode: Any, payload: bytes = b"") -> None:
-        try:
-            out[key] = decode(client.request(command, payload))
-        except (MspError, ValueError, IndexError) as exc:
-            out[key] = None
-            out[f"{key}_error"] = str(exc)
+        name = SETTING_COMMANDS[key]
+
+        def fetch() -> Any:
+            raw = client.request(command, payload)
+            try:
+                return decode(raw)
+            except (ValueError, IndexError) as exc:
+                raise MspDecodeError(f"{name}: {exc}") from None
+
+        before = len(read.problems)
+        out[key] = read.get(name, fetch)
+        if len(read.problems) > before:
+            out[f"{key}_error"] = read.problems[-1]
+            out[f"{key}_refused"] = name in read.refused
 
     ask("features", FEATURE_CONFIG, decode_features)
     ask("mode_ranges", MODE_RANGES, decode_mode_ranges)
@@ -178,12 +212,26 @@ def read_settings(client: Any) -> dict[str, Any]:
         ask(
             "serial_update_rate_hz",
             CLI_SETTING,
-            lambda p: int(parse_cli_setting("serial_update_rate_hz", p)),
+            lambda p: parse_cli_int("serial_update_rate_hz", p),
             cli_setting_request("serial_update_rate_hz"),
         )
     finally:
         client.version = version
+    api = out["api"]
+    if out.get("serial_update_rate_hz_refused") and api is not None and api < CLI_SETTING_API:
+        read.excuse_refusal(SETTING_COMMANDS["serial_update_rate_hz"])  # came with API 1.48
     return out
+
+
+def _not_read(settings: dict[str, Any], key: str, check: str) -> tuple[str, str, str, str]:
+    """A setting that could not be read: FAIL (the check cannot pass on a reply loadcam
+    cannot read), with the one-line reason."""
+    return (
+        check,
+        "FAIL",
+        f"not read: {settings.get(f'{key}_error')}",
+        "check it in the configurator/CLI (docs/fc-setup.md §2c); the FC's reply was odd",
+    )
 
 
 def problems(settings: dict[str, Any], cfg: Any) -> list[tuple[str, str, str, str]]:
@@ -192,7 +240,7 @@ def problems(settings: dict[str, Any], cfg: Any) -> list[tuple[str, str, str, st
     res: list[tuple[str, str, str, str]] = []
     feats = settings.get("features")
     if feats is None:
-        res.append(("receiver mode", "WARN", f"not read: {settings.get('features_error')}", ""))
+        res.append(_not_read(settings, "features", "receiver mode"))
     else:
         rx = receiver_of(feats)
         if rx == "RX_MSP":
@@ -211,7 +259,7 @@ def problems(settings: dict[str, Any], cfg: Any) -> list[tuple[str, str, str, st
     ranges = settings.get("mode_ranges")
     ch = c.arm_channel
     if ranges is None:
-        res.append(("angle mode", "WARN", f"not read: {settings.get('mode_ranges_error')}", ""))
+        res.append(_not_read(settings, "mode_ranges", "angle mode"))
     else:
         angle = [r for r in ranges if r.box_id == BOX_ANGLE]
         driven = [r for r in angle if r.channel == ch and r.holds(c.arm_us)]
@@ -247,9 +295,7 @@ def problems(settings: dict[str, Any], cfg: Any) -> list[tuple[str, str, str, st
             )
     limit = settings.get("angle_limit_deg")
     if limit is None:
-        res.append(
-            ("angle_limit", "WARN", f"not read: {settings.get('angle_limit_deg_error')}", "")
-        )
+        res.append(_not_read(settings, "angle_limit_deg", "angle_limit"))
     elif abs(limit - c.max_angle_deg) > 0.5:
         res.append(
             (
@@ -264,7 +310,7 @@ def problems(settings: dict[str, Any], cfg: Any) -> list[tuple[str, str, str, st
         res.append(("angle_limit", "OK", f"{limit}° = control.max_angle_deg", ""))
     rates = settings.get("rates")
     if rates is None:
-        res.append(("rates", "WARN", f"not read: {settings.get('rates_error')}", ""))
+        res.append(_not_read(settings, "rates", "rates"))
     else:
         bad: list[str] = []
         rate_fix: list[str] = []
@@ -310,12 +356,18 @@ def problems(settings: dict[str, Any], cfg: Any) -> list[tuple[str, str, str, st
             )
     rate = settings.get("serial_update_rate_hz")
     need = 2.0 * c.rate_hz
-    if rate is None:
+    api = tuple(settings.get("api") or ())
+    old_api = bool(settings.get("serial_update_rate_hz_refused")) and () < api < CLI_SETTING_API
+    api_text = ".".join(str(v) for v in api)
+    if rate is None and not old_api:
+        res.append(_not_read(settings, "serial_update_rate_hz", "msp rate"))
+    elif rate is None:
         res.append(
             (
                 "msp rate",
                 "WARN",
-                "serial_update_rate_hz not readable over MSP on this firmware",
+                f"serial_update_rate_hz not readable over MSP before API {CLI_SETTING_API[0]}."
+                f"{CLI_SETTING_API[1]} (this FC: {api_text})",
                 f"check in the CLI: get serial_update_rate_hz (need >= {need:.0f}: one MSP "
                 "command per serial-task run, two per control cycle)",
             )

@@ -22,6 +22,13 @@ The accelerometer is the sensor's raw count (``acc.accADC``) from API 1.46 (4.5)
 1 g = the driver's ``acc_1G`` (2048 on the usual ±16 g IMUs, 256 on the SITL's virtual
 accelerometer); before 4.5 it was divided down to at most 512 per g (the "multiwii" scale).
 MSP does not send ``acc_1G``; :func:`raw_imu_units` says what is known.
+
+iNAV (github.com/iNavFlight/inav, ``src/main/fc/fc_msp.c`` ``case MSP_RAW_IMU``) sends
+something else: the accelerometer as ``lrintf(acc.accADCf[i] * 512)`` where ``accADCf``
+is in g (``sensors/acceleration.c`` ``accUpdate``: raw counts / ``acc_1G``), so 512 per g
+on every sensor; the gyro as ``gyroRateDps(i)`` = ``lrintf(gyro.gyroADCf[axis])``, the
+filtered rate already in deg/s (``sensors/gyro.c``: counts × the driver's scale), so whole
+deg/s per count. Both in the body frame after sensor and board alignment.
 """
 
 from __future__ import annotations
@@ -234,6 +241,10 @@ def raw_imu_units(variant: str | None, api: ApiTuple | None) -> RawImuUnits:
             512.0,
             "gyro in raw counts (2000/32768 deg/s each); accelerometer 512 per g",
         )
+    if variant == "INAV":
+        return RawImuUnits(
+            1.0, 512.0, "gyro in whole deg/s; accelerometer 512 per g (iNAV fc_msp.c)"
+        )
     return RawImuUnits(
-        1.0, 512.0, "assumed deg/s and 512 per g (not checked against this firmware)"
+        1.0, 512.0, f"assumed deg/s and 512 per g (not checked against {variant or 'this FC'})"
     )

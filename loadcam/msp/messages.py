@@ -38,6 +38,9 @@ class Cmd(enum.IntEnum):
     API_VERSION = 1
     FC_VARIANT = 2
     FC_VERSION = 3
+    MODE_RANGES = 34
+    FEATURE_CONFIG = 36
+    PID_ADVANCED = 94
     STATUS = 101
     RAW_IMU = 102
     MOTOR = 104
@@ -46,17 +49,20 @@ class Cmd(enum.IntEnum):
     ATTITUDE = 108
     ALTITUDE = 109
     ANALOG = 110
+    RC_TUNING = 111
     STATUS_EX = 150
     SET_RAW_RC = 200
     MULTIPLE_MSP = 230
+    CLI_SETTING = 0x3010  # MSP v2 (Betaflight msp_protocol_v2_common.h); named MSP2_...
 
 
 def command_name(command: int) -> str:
     """``MSP_ATTITUDE`` for 108; ``MSP command 77`` for one this module does not know."""
     try:
-        return f"MSP_{Cmd(command).name}"
+        name = Cmd(command).name
     except ValueError:
         return f"MSP command {command}"
+    return f"MSP2_{name}" if command > 255 else f"MSP_{name}"
 
 
 # Arming-disable flag names follow the firmware release: see loadcam.msp.firmware. These
@@ -130,23 +136,68 @@ class FcVariant:
 
 @dataclass(frozen=True)
 class FcVersion:
-    """MSP_FC_VERSION (3): u8 major, u8 minor, u8 patch."""
+    """MSP_FC_VERSION (3): u8 major, u8 minor, u8 patch; since Betaflight 2025.12 (API 1.47)
+    the three bytes are the year since 2000, the month and the patch level, followed by the
+    release name as a u8-length string (Betaflight ``msp.c`` ``case MSP_FC_VERSION``,
+    ``FC_VERSION_STRING`` in ``build/version.h``: ``2026.12.0-alpha``; the HD-VTX port keeps
+    the old 3-byte shape). iNAV and Betaflight up to 4.5 send the 3 bytes only.
+
+    ``str()`` is the name a user recognises: the release string when sent, else
+    ``major.minor.patch``, with a first byte of 25 or more read as a year (no Betaflight or
+    iNAV release numbered itself 25 or higher before calendar versions)."""
 
     COMMAND: ClassVar[int] = Cmd.FC_VERSION
     major: int
     minor: int
     patch: int
+    text: str | None = None
 
     def encode(self) -> bytes:
-        return bytes((self.major, self.minor, self.patch))
+        out = bytes((self.major, self.minor, self.patch))
+        if self.text is None:
+            return out
+        raw = self.text.encode("ascii")
+        if len(raw) > 255:
+            raise MspValueError(f"FC version text is at most 255 bytes, got {len(raw)}")
+        return out + bytes((len(raw),)) + raw
 
     @classmethod
     def decode(cls, payload: bytes) -> FcVersion:
         _need("MSP_FC_VERSION", payload, 3)
-        return cls(payload[0], payload[1], payload[2])
+        return cls(payload[0], payload[1], payload[2], _pstring(payload, 3))
+
+    @property
+    def numbers(self) -> str:
+        """The three bytes as the firmware's release numbers: ``2026.12.0``, ``4.5.1``."""
+        major = self.major + CALVER_BASE_YEAR if self.major >= CALVER_MIN_BYTE else self.major
+        return f"{major}.{self.minor}.{self.patch}"
 
     def __str__(self) -> str:
-        return f"{self.major}.{self.minor}.{self.patch}"
+        return self.text or self.numbers
+
+
+CALVER_BASE_YEAR = 2000  # Betaflight build/version.h FC_CALVER_BASE_YEAR
+CALVER_MIN_BYTE = 25  # 2025: the first calendar-versioned Betaflight release
+FIRMWARE_NAMES = {"BTFL": "Betaflight", "INAV": "INAV", "CLFL": "Cleanflight", "EMUF": "EmuFlight"}
+
+
+def firmware_name(variant: str | None) -> str:
+    """``Betaflight`` for ``BTFL``; an unknown identifier as it is; ``?`` for none."""
+    if variant is None:
+        return "?"
+    return FIRMWARE_NAMES.get(variant, variant)
+
+
+def _pstring(payload: bytes, pos: int) -> str | None:
+    """A u8-length-prefixed printable ASCII string at ``pos``, or None when there is none
+    (the bytes end, run short of the length, or are not printable)."""
+    if len(payload) <= pos:
+        return None
+    n = payload[pos]
+    raw = bytes(payload[pos + 1 : pos + 1 + n])
+    if n == 0 or len(raw) < n or not all(0x20 <= b < 0x7F for b in raw):
+        return None
+    return raw.decode("ascii")
 
 
 # --------------------------------------------------------------------------- status

@@ -30,6 +30,7 @@ read in its source (docs/fc-setup.md has them all):
   the rate keeps its start value 1.0, so loadcam sends one **constant** timestamp and
   the firmware runs on the host's clock at 1×;
 * ``--config FILE`` runs CLI lines, saves ``eeprom.bin`` in the working folder and exits;
+  FDM reaching it meanwhile crashes it (:func:`configure_firmware` keeps it away);
 * one TCP client at a time on 5761; the UDP ports are fixed, so one SITL per host.
 """
 
@@ -42,6 +43,7 @@ import signal
 import socket
 import struct
 import subprocess
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -331,6 +333,120 @@ class _PortState:
     arming_disable_names: list[str] = field(default_factory=list)
 
 
+CONFIG_ATTEMPTS = 2  # a --config run killed by a signal is run once more
+
+
+class _FdmGuard:
+    """Holds UDP ``port`` (without SO_REUSEADDR, so the firmware's own bind of it fails and
+    its FDM socket stays unbound) and counts the packets that arrive meanwhile."""
+
+    def __init__(self, port: int) -> None:
+        self.port = port
+        self.packets = 0
+        self.senders: set[str] = set()
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self._sock.bind(("127.0.0.1", port))
+        except OSError as exc:
+            self._sock.close()
+            raise SitlError(
+                f"UDP {port} is taken ({exc.strerror}): another SITL runs on this host "
+                "(its ports are fixed; one at a time)"
+            ) from None
+        self._sock.settimeout(0.05)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._drain, name="sitl-fdm-guard", daemon=True)
+        self._thread.start()
+
+    def _drain(self) -> None:
+        while not self._stop.is_set():
+            try:
+                _data, addr = self._sock.recvfrom(2048)
+            except TimeoutError:
+                continue
+            except OSError:
+                return
+            self.packets += 1
+            self.senders.add(f"{addr[0]}:{addr[1]}")
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=1.0)
+        self._sock.close()
+
+    def __enter__(self) -> _FdmGuard:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _exit_text(returncode: int) -> str:
+    if returncode < 0:
+        with contextlib.suppress(ValueError):
+            return f"was killed by {signal.Signals(-returncode).name}"
+        return f"was killed by signal {-returncode}"
+    return f"exited {returncode}"
+
+
+def configure_firmware(
+    binary: Path,
+    workdir: Path,
+    lines: list[str],
+    *,
+    fdm_port: int = FDM_PORT,
+    timeout_s: float = 60.0,
+) -> list[str]:
+    """The firmware's configuration step: ``binary --config FILE`` runs the CLI ``lines``,
+    saves ``eeprom.bin`` in ``workdir`` and exits. Returns one note per event worth a line
+    in the report (a crashed run that was run again, FDM packets kept away).
+
+    No FDM packet may reach the firmware while it configures. Its UDP thread starts in
+    ``systemInit()``, before the virtual IMU exists, and hands each packet to
+    ``virtualAccSet(virtualAccDev, …)`` (``src/platform/SIMULATOR/sitl.c`` ``updateState``);
+    with the device pointer still NULL, ``accDevLock`` locks a NULL mutex: SIGSEGV. Measured
+    on 2026.12.0-alpha with FDM at 500 Hz to UDP 9003 during ``--config``: 5 of 10 runs
+    killed (gdb: ``udpThread`` -> ``pthread_mutex_lock(NULL)``), 0 of 10 without FDM. So
+    this step holds that UDP port itself for the run (see :class:`_FdmGuard`; the
+    configuration needs no FDM), and a run killed by a signal anyway is reported in one
+    line and run once more."""
+    cli = workdir / "loadcam-sitl.cli"
+    cli.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    eeprom = workdir / "eeprom.bin"
+    log_path = workdir / "betaflight-config.log"
+    notes: list[str] = []
+    for attempt in range(1, CONFIG_ATTEMPTS + 1):
+        eeprom.unlink(missing_ok=True)  # a killed run may leave a half-written one
+        with _FdmGuard(fdm_port) as guard, log_path.open("wb") as log:
+            try:
+                done = subprocess.run(
+                    [str(binary), "--config", cli.name],
+                    cwd=workdir,
+                    stdout=log,
+                    stderr=subprocess.STDOUT,
+                    stdin=subprocess.DEVNULL,
+                    timeout=timeout_s,
+                )
+            except (OSError, subprocess.TimeoutExpired) as exc:
+                raise SitlError(f"{binary} --config failed: {exc}") from None
+        if guard.packets:
+            notes.append(
+                f"config {attempt}: {guard.packets} FDM packets to UDP {fdm_port} from "
+                f"{', '.join(sorted(guard.senders))} kept from the firmware (another bridge running?)"
+            )
+        if done.returncode == 0 and eeprom.exists():
+            return notes
+        why = _exit_text(done.returncode)
+        if done.returncode == 0:
+            why += " without saving eeprom.bin"
+        if done.returncode >= 0 or attempt == CONFIG_ATTEMPTS:
+            raise SitlError(
+                f"{binary} --config {why} (run {attempt} of {CONFIG_ATTEMPTS}; see {log_path})"
+            )
+        notes.append(f"config {attempt}: {binary.name} --config {why}; ran it again")
+    raise SitlError(f"{binary} --config: no run left")  # not reached: the last run raises
+
+
 class BetaflightSitl:
     """The firmware process; with :func:`loadcam.sim.bridge.start_bridge` also the bridge
     process that flies its rigid body. ``start()`` before the world, ``close()``
@@ -363,25 +479,8 @@ class BetaflightSitl:
                     f"TCP {MSP_PORT} is already taken: another SITL runs on this host "
                     "(its ports are fixed; one at a time)"
                 )
-        cli = self.workdir / "loadcam-sitl.cli"
-        cli.write_text("\n".join(generated_cli(self.cfg)) + "\n", encoding="utf-8")
-        with (self.workdir / "betaflight-config.log").open("wb") as log:
-            try:
-                done = subprocess.run(
-                    [str(self.binary), "--config", cli.name],
-                    cwd=self.workdir,
-                    stdout=log,
-                    stderr=subprocess.STDOUT,
-                    stdin=subprocess.DEVNULL,
-                    timeout=60,
-                )
-            except (OSError, subprocess.TimeoutExpired) as exc:
-                raise SitlError(f"{self.binary} --config failed: {exc}") from None
-        if done.returncode != 0 or not (self.workdir / "eeprom.bin").exists():
-            raise SitlError(
-                f"{self.binary} --config exited {done.returncode} without saving eeprom.bin "
-                f"(see {self.workdir / 'betaflight-config.log'})"
-            )
+        # Its notes (a crashed run that was run again, FDM kept away) go in the report.
+        self.restarts.extend(configure_firmware(self.binary, self.workdir, generated_cli(self.cfg)))
         for attempt in range(BOOT_ATTEMPTS):
             try:
                 self._boot()

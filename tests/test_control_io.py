@@ -18,6 +18,7 @@ from loadcam.gimbal import servo
 from loadcam.msp.client import MspClient
 from loadcam.msp.messages import Cmd, Rc
 from loadcam.sim.fc import SimFlightController, SimTransport
+from loadcam.timing import GcPauses, StallMeter
 from loadcam.types import Attitude
 
 T0 = 10**12
@@ -182,3 +183,32 @@ def test_rc_readback_of_our_own_late_frames_is_no_stick_override(lag):
     assert loop.state.mode == "manual" and loop.last_event.endswith("(stick_override)")
     run(0.2)
     assert fc.last_rc().roll == rc.roll + 150  # the pilot's roll sent back
+
+
+def test_long_rc_gaps_are_counted_by_cause_and_gc_pauses_reported():
+    """A 150 ms hole in the loop (the process was not run): the gap is counted, and with a
+    stall meter (loadcam control hands in one on the host clock) its cause too — here the
+    fake kernel says a CPU was stolen by the hypervisor for the whole hole."""
+    rig = Rig(Config())
+    steal = [0.0, 0.0]
+    rig.loop.stalls = StallMeter(
+        clock=lambda: rig.now, read_steal=lambda: list(steal), read_wait=lambda: 0.0
+    )
+    rig.loop.gc = GcPauses()
+    try:
+        for _ in range(20):
+            rig.loop.stalls.sample()
+            rig.loop.tick(rig.now)
+            rig.now += PERIOD
+        rig.now += 150_000_000
+        steal[1] += 0.15
+        rig.loop.tick(rig.now)
+        rig.now += 2 * PERIOD
+        rig.run(0.1)
+        status = rig.loop.status_message()
+    finally:
+        rig.loop.gc.close()
+    c = status.counters
+    assert c["rc_gaps_over_100ms"] == 1 and c["rc_gaps_over_100ms_steal"] == 1
+    assert c["max_rc_gap_ms"] == pytest.approx(160.0)
+    assert {"gc_collections", "gc_max_pause_ms", "gc_total_ms"} <= set(c)

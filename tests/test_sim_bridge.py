@@ -236,3 +236,91 @@ def test_world_follows_the_bridge_and_publishes_its_states(
         ground.close()
         bus.close()
     assert stats["ring_skipped"] == 0 and stats["ring_torn"] == 0
+
+
+def test_bridge_publishes_the_pose_and_the_world_does_not(
+    tmp_path: Path, fdm_port: socket.socket, stand_in: subprocess.Popen[bytes]
+) -> None:
+    """The pose the controller flies on comes from the bridge process (real Zenoh: the
+    bridge joins the simulator's bus, a third session receives), stamped at its states'
+    instants; the world, following the same states, publishes none."""
+    cfg = _cfg()
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    bus = Bus(open_session(cfg.bus, listen=[ep], connect=[]), cfg.vehicle.id)
+    ground = Bus(
+        open_session(cfg.bus, listen=[f"tcp/127.0.0.1:{free_port()}"], connect=[ep]),
+        cfg.vehicle.id,
+    )
+    poses = ground.queue("vehicle/pose", maxsize=4096)
+    b = _bridge(tmp_path, stand_in.pid, fdm_port)
+    fc = sitl.BetaflightSitl(Path("/nonexistent"), cfg, tmp_path / "sitl")
+    fc.bridge = b
+    world = World(cfg, fc, _Recorder(bus), source=b)
+    motors = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    got: list = []  # type: ignore[type-arg]
+    try:
+        assert b.publish_pose("tcp/127.0.0.1:1", "") != ""  # a bad vehicle id: refused, said
+        assert not b.publishes_pose
+        assert b.publish_pose(ep, cfg.vehicle.id) == "" and b.publishes_pose
+        assert b.pose_scheduling.startswith("normal")  # priority 0 in this test
+        world.start()
+        deadline = time.monotonic() + 30.0
+        while time.monotonic() < deadline and len(got) < 50:
+            fdm_port.recvfrom(256)
+            motors.sendto(struct.pack("<4f", 0.6, 0.6, 0.6, 0.6), MOTOR_ADDR[id(fdm_port)])
+            got += [item.msg for item in poses.drain()]
+        assert len(got) >= 50, "no vehicle/pose from the bridge"
+        assert world.counters.poses == 0  # the world left it to the bridge
+        assert world.counters.source_states > 0
+        dt = 1.0 / cfg.sim.pose_rate_hz
+        t_rel = [(m.t_ns - world.t_start_ns) / 1e9 for m in got]
+        assert all(b2 > a for a, b2 in itertools.pairwise(t_rel)), "poses out of order"
+        steps = [round(t / dt) for t in t_rel]
+        assert len(set(steps)) == len(steps)  # one per pose period, none twice
+        phys_dt = 1.0 / cfg.sim.physics_hz
+        assert all(abs(t / phys_dt - round(t / phys_dt)) < 1e-3 for t in t_rel)  # at a state
+    finally:
+        motors.close()
+        world.stop()
+        stats = b.stop()
+        b.close()
+        ground.close()
+        bus.close()
+    assert stats["poses"] >= len(got) and stats["pose_errors"] == 0
+    assert {"gc_collections", "host_steal_s", "fdm_gaps_over_100ms_steal"} <= set(stats)
+
+
+def test_bridge_holds_fdm_for_a_firmware_restart_and_counts_no_gap(
+    tmp_path: Path, fdm_port: socket.socket, stand_in: subprocess.Popen[bytes]
+) -> None:
+    """While the firmware restarts the bridge sends no FDM (a booting SITL crashes on one
+    before its IMU driver is up) but keeps stepping; after the hold it streams again and
+    the hold is not counted as an FDM gap."""
+    b = _bridge(tmp_path, stand_in.pid, fdm_port)
+    try:
+        b.go(time.monotonic_ns())
+        fdm_port.recvfrom(256)
+        b.hold_fdm(True)
+        fdm_port.settimeout(0.5)
+        for _ in range(2000):  # what was on the way before the hold
+            try:
+                fdm_port.recvfrom(256)
+            except TimeoutError:
+                break
+        else:
+            pytest.fail("FDM kept coming during the hold")
+        steps = b.steps
+        with pytest.raises(TimeoutError):
+            fdm_port.recvfrom(256)  # still held
+        assert b.steps > steps  # the physics ran on
+        b.hold_fdm(False)
+        fdm_port.settimeout(5.0)
+        packet, _ = fdm_port.recvfrom(256)
+        assert len(packet) == 144
+        stats = b.stop()
+    finally:
+        b.close()
+    assert stats["fdm_holds"] == 1 and stats["fdm_sent"] < stats["steps"]
+    assert stats["max_fdm_gap_s"] < 1.0  # the hold (>= 1 s) is not a gap; host stalls may be
+    causes = sum(stats[f"fdm_gaps_over_100ms_{c}"] for c in ("steal", "runnable", "other"))
+    assert causes == stats["fdm_gaps_over_100ms"]  # each long gap put down to a cause

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from loadcam.sim import logs, report
+from loadcam.sim import logs, report, sitl
 
 PERIOD = 1.85
 TAU = 2.0  # decay time constant of the synthetic swing, s
@@ -231,3 +231,49 @@ def test_controller_figures_from_its_black_box(tmp_path: Path) -> None:
     assert f["controller_swing_delay_ms"] == pytest.approx(50.0, abs=5.0)
     assert f["controller_unexpected_modes"] == ["failsafe"]
     assert f["controller_events"] == ["mode:a>b:bus"]
+
+
+def test_firmware_summary_names_the_causes_of_long_gaps_and_the_pose_source(tmp_path: Path):
+    """A firmware run's scenario.json (as the runner writes it) -> the summary's host
+    figures -> the report line the user reads."""
+    meta = {
+        "fc": {"kind": "betaflight-sitl", "pose_from": "bridge (SCHED_FIFO 20)"},
+        "control_status": {
+            "counters": {
+                "rc_gaps_over_100ms": 3,
+                "rc_gaps_over_100ms_steal": 2,
+                "rc_gaps_over_100ms_other": 1,
+                "max_rc_gap_ms": 121.0,
+                "gc_max_pause_ms": 0.4,
+            }
+        },
+        "sitl": {
+            "fdm_gaps_over_100ms": 1,
+            "fdm_gaps_over_100ms_runnable": 1,
+            "host_steal_s": 0.31,
+            "rt_share": 0.95,
+            "poses": 900,
+            "max_pose_gap_ms": 104.2,
+            "gc_max_pause_ms": 0.0,
+        },
+        "counters": {"max_pose_gap_s": 9.0},  # the world's: not the pose source here
+    }
+    (tmp_path / "scenario.json").write_text(json.dumps(meta))
+    f = sitl.flight_summary(tmp_path)
+    assert f is not None
+    assert f["rc_gap_causes"] == {"steal": 2, "runnable": 0, "other": 1}
+    assert f["fdm_gap_causes"] == {"steal": 0, "runnable": 1, "other": 0}
+    assert f["max_pose_gap_ms"] == 104.2 and f["pose_from"] == "bridge (SCHED_FIFO 20)"
+    text = report.host_stall_text(f)
+    assert "vehicle/pose from the bridge (SCHED_FIFO 20), longest gap 104 ms" in text
+    assert "RC steal 2, other 1; FDM runnable 1; steal 0.31 s" in text
+    assert "real-time share 95%" in text and "control 0.4 ms" in text
+    assert "kernel.sched_rt_runtime_us" in text  # a gap waited runnable: say what to check
+    meta["sitl"] = {"rt_share": None}  # uncapped, and the world published the pose
+    del meta["fc"]["pose_from"]
+    (tmp_path / "scenario.json").write_text(json.dumps(meta))
+    f = sitl.flight_summary(tmp_path)
+    assert f is not None and f["max_pose_gap_ms"] == 9000.0
+    text = report.host_stall_text(f)
+    assert "from the simulator" in text and "uncapped" in text and "FDM -" in text
+    assert "sched_rt_runtime_us" not in text

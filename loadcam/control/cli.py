@@ -26,7 +26,7 @@ from loadcam.msp.client import client_from_config
 from loadcam.msp.errors import MspError, MspUrlError
 from loadcam.msp.pacing import LinkPacer
 from loadcam.msp.transport import parse_url
-from loadcam.timing import RateKeeper, now_ns
+from loadcam.timing import GcPauses, RateKeeper, StallMeter, freeze_heap, now_ns
 from loadcam.types import Attitude
 
 SHUTDOWN_FRAMES = 3
@@ -193,8 +193,14 @@ class ControlProcess:
         if loop.step_cfg.estimate is not None:
             self.say(loop.step_cfg.estimate.describe())
         watchdog.ready(f"loadcam control {self.cfg.vehicle.id}: {c.rate_hz:g} Hz, FC {self.fc_url}")
+        # Start-up is done: what is alive now stays (no full collection walks it mid-flight);
+        # the collector's pauses and the causes of long RC gaps go into the status counters.
+        freeze_heap()
+        loop.gc = GcPauses()
+        loop.stalls = stalls = StallMeter()
         try:
             while not self._stop and (end is None or now_ns() < end):
+                stalls.sample()
                 now = now_ns()
                 out = loop.tick(now, self._bus_counters)
                 t_sent = now_ns()  # the tick's time is almost all the MSP cycle's
@@ -217,6 +223,7 @@ class ControlProcess:
                 watchdog.notify_alive()  # a stalled loop stops these and gets restarted
                 keeper.keep_time()
         finally:
+            loop.gc.close()
             self.shutdown()
 
     def _say_fc_link(self) -> None:

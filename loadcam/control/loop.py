@@ -37,6 +37,7 @@ from loadcam.msp import messages as msp
 from loadcam.msp.errors import MspError
 from loadcam.msp.pacing import LinkPacer
 from loadcam.schema import Mode
+from loadcam.timing import GcPauses, StallMeter
 from loadcam.types import Attitude
 
 MSP_POSE_HZ = 10.0
@@ -197,6 +198,10 @@ class ControlLoop:
         self.max_rc_gap_ms = 0.0
         self._last_rc_ns = 0
         self.pacer: LinkPacer | None = None  # the caller's, while it paces the loop to the link
+        # The caller's, on the host clock (loadcam control): why each RC gap over 100 ms
+        # happened, and the collector's pauses (timing.py); None on a simulated clock.
+        self.stalls: StallMeter | None = None
+        self.gc: GcPauses | None = None
         self.fps = 0.0
         self._pose: inp.PoseSample | None = None
         self._load: inp.LoadSample | None = None
@@ -343,6 +348,8 @@ class ControlLoop:
             self.max_rc_gap_ms = max(self.max_rc_gap_ms, gap_ms)
             if gap_ms > 100.0:
                 self.counters.add("rc_gaps_over_100ms")
+                if self.stalls is not None:
+                    self.counters.add(f"rc_gaps_over_100ms_{self.stalls.explain(gap_ms / 1e3)}")
         self._last_rc_ns = now
         if not was_ok:
             self.say(f"FC link up ({self.fc_name})")
@@ -404,6 +411,7 @@ class ControlLoop:
                 "loops": self.loops,
                 "overruns": self.overruns,
                 "max_rc_gap_ms": round(self.max_rc_gap_ms, 1),
+                **(self.gc.as_dict() if self.gc is not None else {}),
                 "msp": self.fc.counters,
                 **(extra_counters or {}),
             },

@@ -19,7 +19,9 @@ real-time tasks of its own.
   is detected and counted, never used).
 * **Commands in**: JSON lines on stdin: ``{"go": t_start_ns}`` (simulated time 0 is that
   host instant), ``{"controls": {"held", "push_ned_n", "push_until_ns"}}``,
-  ``{"firmware_pid": pid}`` (after a restart), ``{"stop_with": [pids]}``, ``{"stop": 1}``.
+  ``{"firmware_pid": pid}`` (after a restart), ``{"hold_fdm": bool}`` (no FDM while the
+  firmware restarts), ``{"pose_bus": {"endpoint", "vehicle"}}`` (before ``go``: publish
+  ``vehicle/pose`` there), ``{"stop_with": [pids]}``, ``{"stop": 1}``.
   End of stdin (the simulator died, even by SIGKILL) stops the bridge, the run's other
   processes (``stop_with``: SIGINT) **and the firmware**: nothing outlives the run.
 * **Replies out**: JSON lines on stdout: ``{"ready": {...}}`` once bound and scheduled (or
@@ -36,6 +38,7 @@ real-time tasks of its own.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import mmap
 import os
@@ -50,13 +53,16 @@ from typing import IO, Any
 
 import numpy as np
 import yaml
+import zenoh
 
+from loadcam.bus import topics
+from loadcam.bus.session import Bus, BusError, open_session
 from loadcam.config import load_config, to_dict
 from loadcam.sim import physics as ph
 from loadcam.sim import sitl as bf
 from loadcam.sim.quadx import QuadX
-from loadcam.sim.world import SourceState, params_from_config, start_position
-from loadcam.timing import now_ns
+from loadcam.sim.world import SourceState, params_from_config, pose_fields, start_position
+from loadcam.timing import GcPauses, StallMeter, freeze_heap, now_ns, rt_share
 
 PAUSE_AFTER_S = 0.5  # further behind the host clock than this: pause, not catch up
 RING_SLOTS = 4096  # records kept (8 s at 500 Hz)
@@ -180,6 +186,20 @@ class BridgeStats(bf.LinkCounters):
     max_lag_s: float = 0.0  # the physics behind the host clock, worst case
     max_step_ms: float = 0.0  # the slowest physics step (compute only)
     mean_step_ms: float = 0.0
+    # Why each FDM gap over 100 ms happened (loadcam.timing.StallMeter): the hypervisor
+    # took a CPU (steal), the bridge waited runnable (RT throttling, a higher priority), other.
+    fdm_gaps_over_100ms_steal: int = 0
+    fdm_gaps_over_100ms_runnable: int = 0
+    fdm_gaps_over_100ms_other: int = 0
+    host_steal_s: float = 0.0  # all CPUs' steal time during the run
+    rt_share: float | None = None  # kernel.sched_rt_runtime_us / _period_us (None: no cap)
+    fdm_holds: int = 0  # times FDM was held for a firmware restart
+    poses: int = 0  # vehicle/pose messages this process published (0: the world did)
+    max_pose_gap_ms: float = 0.0  # the longest host-clock gap between two of them
+    pose_errors: int = 0
+    gc_collections: int = 0
+    gc_max_pause_ms: float = 0.0
+    gc_total_ms: float = 0.0
     stopped_by: str = ""
 
 
@@ -244,6 +264,61 @@ def _orphaned(fw_pid: int, others: list[int]) -> None:
     _stop_processes([fw_pid])
 
 
+class _PosePublisher:
+    """``vehicle/pose`` from the bridge's own states at ``sim.pose_rate_hz`` (the same
+    fields and noise as the world's, :func:`loadcam.sim.world.pose_fields`): the pose the
+    controller flies on then comes from this real-time process, not the simulator's."""
+
+    def __init__(self, cfg: Any, endpoint: str, vehicle_id: str) -> None:
+        bus_cfg = dataclasses.replace(
+            cfg.bus, mode="peer", listen=[], connect=[endpoint], ground_listen=[],
+            multicast_scouting=False,
+        )  # fmt: skip
+        self.bus = Bus(open_session(bus_cfg, listen=[], connect=[endpoint]), vehicle_id)
+        self.cfg = cfg
+        self.rng = np.random.default_rng([cfg.sim.seed, 1])  # not the gusts' stream
+        self.period_s = 1.0 / cfg.sim.pose_rate_hz
+        self.next_t = 0.0
+        self.last_ns = 0
+        self.last_error = ""
+
+    def step(self, state: ph.SimState, t0_ns: int, stats: BridgeStats) -> None:
+        if state.t_s < self.next_t:
+            return
+        self.next_t += self.period_s
+        try:
+            fields_ = pose_fields(state, self.cfg, self.rng)
+            self.bus.publish("vehicle/pose", fields_, t_ns=t0_ns + round(state.t_s * 1e9))
+        except (topics.MessageError, BusError, zenoh.ZError) as exc:  # counted; FDM goes on
+            stats.pose_errors += 1
+            self.last_error = f"{type(exc).__name__}: {exc}"
+            return
+        sent = now_ns()
+        if self.last_ns:
+            stats.max_pose_gap_ms = max(stats.max_pose_gap_ms, (sent - self.last_ns) / 1e6)
+        self.last_ns = sent
+        stats.poses += 1
+
+    def close(self) -> None:
+        with contextlib.suppress(BusError, zenoh.ZError):
+            self.bus.close()
+
+
+def _open_pose_bus(cfg: Any, msg: dict[str, Any], out: IO[str]) -> _PosePublisher | None:
+    """The simulator's ``{"pose_bus": {"endpoint", "vehicle"}}``: join its Zenoh bus (before
+    ``go``: opening a session takes longer than a physics step), answer how it went, and
+    give the session's threads the bridge's real-time priority."""
+    spec = msg.get("pose_bus") or {}
+    try:
+        pub = _PosePublisher(cfg, str(spec["endpoint"]), str(spec["vehicle"]))
+    except (BusError, KeyError, TypeError, ValueError) as exc:
+        _reply(out, pose_bus={"error": f"{type(exc).__name__}: {exc}"})
+        return None
+    how = bf.set_realtime_threads(os.getpid(), cfg.sim.sitl_rt_priority)
+    _reply(out, pose_bus={"ok": True, "scheduling": how})
+    return pub
+
+
 def run_bridge(
     cfg: Any,
     ring: StateRing,
@@ -273,25 +348,39 @@ def run_bridge(
     gust = np.zeros(3)
     held, push, push_until_ns = False, (0.0, 0.0, 0.0), -1
     others: list[int] = []  # the run's other processes, stopped if the simulator dies
+    pose: _PosePublisher | None = None
+    hold_fdm = False  # no FDM while the firmware restarts (Bridge.hold_fdm)
     _reply(out, ready={"pid": os.getpid(), "scheduling": stats.scheduling, "dt_s": dt})
     t0_ns = -1
     while t0_ns < 0:  # wait for the world's start
         for msg in commands.poll(0.5):
             if "firmware_pid" in msg:
                 fw_pid = int(msg["firmware_pid"])
+            if "pose_bus" in msg and pose is None:
+                pose = _open_pose_bus(cfg, msg, out)
             if "go" in msg:
                 t0_ns = int(msg["go"])
             if "stop" in msg:
                 _reply(out, stats=asdict(stats))
                 link.close()
+                if pose is not None:
+                    pose.close()
                 return 0
         if commands.eof:
             _orphaned(fw_pid, others)
             link.close()
+            if pose is not None:
+                pose.close()
             return 1
     rec = np.zeros(RECORD)
     step_s_total = 0.0
-    first_fdm_ns = 0
+    # Start-up is done: no full collection walks the imports mid-flight; count the rest.
+    freeze_heap()
+    gcp = GcPauses()
+    stalls = StallMeter()
+    steal0 = stalls.steal_s()
+    stats.rt_share = rt_share()
+    first_fdm_ns = last_sent_ns = 0
     windows: dict[int, int] = {}
     stop = ""
     while not stop:
@@ -304,6 +393,7 @@ def run_bridge(
             stats.paused_s += shift
             behind = dt
         stats.max_lag_s = max(stats.max_lag_s, behind)
+        stalls.sample()
         while state.t_s + dt <= (now_ns() - t0_ns) / 1e9:
             c0 = time.perf_counter()
             motors = link.read_motors()
@@ -318,10 +408,16 @@ def run_bridge(
                 load_force_ned_n=push if host_t < push_until_ns else (0.0, 0.0, 0.0),
             )
             state, info = quad.step(state, motors, inputs, params, dt)
-            link.send_fdm(quad, state)
+            long_gaps = link.counters.fdm_gaps_over_100ms
+            if not hold_fdm:
+                link.send_fdm(quad, state)
             sent = now_ns()
             if not first_fdm_ns:
                 first_fdm_ns = sent
+            elif link.counters.fdm_gaps_over_100ms > long_gaps:  # why the link saw one
+                field = f"fdm_gaps_over_100ms_{stalls.explain((sent - last_sent_ns) / 1e9)}"
+                setattr(stats, field, getattr(stats, field) + 1)
+            last_sent_ns = sent
             w = (sent - first_fdm_ns) // 1_000_000_000
             windows[w] = windows.get(w, 0) + 1
             rec[F_T], rec[F_T0_NS], rec[F_WRITTEN_NS] = state.t_s, t0_ns, sent
@@ -335,6 +431,8 @@ def run_bridge(
             rec[F_MOTORS : F_MOTORS + 4] = motors
             rec[F_PAUSES], rec[F_PAUSED_S] = stats.pauses, stats.paused_s
             ring.write(rec)
+            if pose is not None:
+                pose.step(state, t0_ns, stats)
             stats.steps += 1
             cost = time.perf_counter() - c0
             step_s_total += cost
@@ -348,6 +446,11 @@ def run_bridge(
                 push_until_ns = int(c.get("push_until_ns", -1))
             if "firmware_pid" in msg:
                 fw_pid = int(msg["firmware_pid"])
+            if "hold_fdm" in msg:
+                hold_fdm = bool(msg["hold_fdm"])
+                stats.fdm_holds += hold_fdm
+                if not hold_fdm:
+                    link.resume()
             if "stop_with" in msg:
                 others = [int(p) for p in msg["stop_with"]]
             if "stop" in msg:
@@ -367,8 +470,16 @@ def run_bridge(
     whole = [n for w, n in windows.items() if w < stats.duration_s - 1.0]
     stats.fdm_hz_min_1s = float(min(whole)) if whole else 0.0
     stats.mean_step_ms = 1000 * step_s_total / max(1, stats.steps)
+    steal1 = stalls.steal_s()
+    if steal0 is not None and steal1 is not None:
+        stats.host_steal_s = round(steal1 - steal0, 2)
+    for k_, v in gcp.as_dict().items():
+        setattr(stats, k_, v)
+    gcp.close()
     stats.stopped_by = stop
     link.close()
+    if pose is not None:
+        pose.close()
     if commands.eof:
         _orphaned(fw_pid, others)
         return 1
@@ -421,6 +532,8 @@ class Bridge:
         self.stats: dict[str, Any] | None = None
         self.log_path = workdir / "bridge.log"
         self._ring_path = _ring_path(workdir)
+        self.publishes_pose = False  # vehicle/pose from the bridge (publish_pose), not the world
+        self.pose_scheduling = ""
 
     @property
     def motors(self) -> tuple[float, float, float, float]:
@@ -434,6 +547,18 @@ class Bridge:
     @property
     def armed(self) -> bool:
         return max(self.motors) > bf.ARMED_MOTOR_MIN
+
+    def publish_pose(self, endpoint: str, vehicle_id: str) -> str:
+        """Have the bridge publish ``vehicle/pose`` on the bus at ``endpoint`` (before
+        :meth:`go`); returns "" or why not (then the world goes on publishing it)."""
+        self._send(pose_bus={"endpoint": endpoint, "vehicle": vehicle_id})
+        msg = self._reply(READY_TIMEOUT_S).get("pose_bus")
+        if not isinstance(msg, dict) or not msg.get("ok"):
+            why = msg.get("error") if isinstance(msg, dict) else "no answer"
+            return f"the SITL bridge cannot publish the pose ({why})"
+        self.publishes_pose = True
+        self.pose_scheduling = str(msg.get("scheduling", ""))
+        return ""
 
     @property
     def steps(self) -> int:
@@ -520,6 +645,11 @@ class Bridge:
 
     def go(self, t_start_ns: int) -> None:
         self._send(go=t_start_ns)
+
+    def hold_fdm(self, hold: bool) -> None:
+        """Stop (True) or resume (False) sending FDM packets; the physics runs on. For a
+        firmware restart: a booting SITL must not get FDM before its IMU driver is up."""
+        self._send(hold_fdm=bool(hold))
 
     def set_firmware_pid(self, pid: int) -> None:
         """The firmware was started again: the process to stop if the simulator dies."""

@@ -376,6 +376,7 @@ def format_report(report: Mapping[str, Any]) -> str:
             f"state to the world within {_fmt(f.get('max_state_delay_ms'), ' ms')}; scheduling "
             + ", ".join(f"{k} {v}" for k, v in (f.get("scheduling") or {}).items())
         )
+        lines.append(f"  {name}: {host_stall_text(f)}")
     for name, f in report.get("scenarios", {}).items():
         if f.get("pendulum_length_m") is not None:
             lines.append(
@@ -692,6 +693,33 @@ def camera_off_targets(camera_off: Mapping[str, Any]) -> list[dict[str, Any]]:
                 }
             )
     return out
+
+
+def host_stall_text(f: dict[str, Any]) -> str:
+    """What the host did to a firmware run's real-time processes: the long gaps' causes
+    (``steal``: the hypervisor took a CPU; ``runnable``: ready but not run — real-time
+    throttling or a higher priority; docs/fc-setup.md §8) and the run's steal time."""
+
+    def causes(c: Any) -> str:
+        return ", ".join(f"{k} {v}" for k, v in (c or {}).items() if v) or "-"
+
+    share = f.get("rt_share")
+    gc_ms = f.get("gc_max_pause_ms") or {}
+    return (
+        f"vehicle/pose from the {f.get('pose_from') or 'simulator'}, longest gap "
+        f"{_fmt(f.get('max_pose_gap_ms'), ' ms')}; "
+        f"host: gaps > 100 ms by cause: RC {causes(f.get('rc_gap_causes'))}; FDM "
+        f"{causes(f.get('fdm_gap_causes'))}; steal {_fmt(f.get('host_steal_s'), ' s')} "
+        f"(all CPUs); real-time share {'uncapped' if share is None else f'{share:.0%}'}; "
+        f"longest collector pause control {_fmt(gc_ms.get('control'), ' ms')}, "
+        f"bridge {_fmt(gc_ms.get('bridge'), ' ms')}"
+        + (
+            " (ready but not run: real-time throttling, kernel.sched_rt_runtime_us? "
+            "docs/fc-setup.md §8)"
+            if any((f.get(k) or {}).get("runnable") for k in ("rc_gap_causes", "fdm_gap_causes"))
+            else ""
+        )
+    )
 
 
 def camera_off_lines(camera_off: Mapping[str, Any]) -> list[str]:

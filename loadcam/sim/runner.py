@@ -50,7 +50,7 @@ from loadcam.sim.fc import SimFlightController
 from loadcam.sim.physics import swing_magnitude
 from loadcam.sim.scenarios import Scenario
 from loadcam.sim.world import World
-from loadcam.timing import now_ns
+from loadcam.timing import StallMeter, now_ns
 
 READY_TIMEOUT_S = 40.0
 GRACE_S = 5.0
@@ -152,6 +152,18 @@ def child_config(cfg: Config, zenoh_port: int, fc_port: int, out_dir: Path) -> C
     )
 
 
+STEAL_WARN = 0.02  # of all CPUs' time, during the firmware's start: warn above it
+
+
+def host_steal_share(t0: float, steal0: float | None) -> float | None:
+    """The share of all CPUs' time the hypervisor took since ``t0`` (``time.monotonic``),
+    when the steal counter then read ``steal0`` s; None where the host does not say."""
+    steal1, seconds = StallMeter().steal_s(), time.monotonic() - t0
+    if steal0 is None or steal1 is None or seconds <= 0:
+        return None
+    return round((steal1 - steal0) / (seconds * (os.cpu_count() or 1)), 4)
+
+
 def _spawn(name: str, argv: list[str], out_dir: Path) -> Child:
     log_path = out_dir / f"{name}.log"
     log = log_path.open("wb")
@@ -251,6 +263,7 @@ def run_scenario(
             )
             sitl_fc = bf.BetaflightSitl(binary, cfg, out_dir / "sitl")
             opened.callback(sitl_fc.close)
+            host_before = (time.monotonic(), StallMeter().steal_s())
             try:
                 sitl_fc.start()
             except bf.SitlError as exc:
@@ -301,6 +314,15 @@ def run_scenario(
             source=sitl_fc.bridge if sitl_fc is not None else None,
         )
         fc_clock[0] = world.sim_clock_s  # the FC's RX-loss and failsafe timers on sim time
+        if sitl_fc is not None and sitl_fc.bridge is not None:
+            # The pose the controller flies on comes from the real-time bridge, so a
+            # starved simulator process (normal priority, a loaded host) cannot delay it.
+            why = sitl_fc.bridge.publish_pose(endpoint, vid)
+            if why and announce is not None:
+                announce(f"loadcam sim: warning: {why}; the simulator publishes it")
+            fc_meta["pose_from"] = (
+                f"bridge ({sitl_fc.bridge.pose_scheduling})" if not why else "simulator (normal)"
+            )
         loads = bus.queue("load", maxsize=8192)
         control_state = bus.latest("control/state")
         statuses = bus.queue("status", maxsize=1024)
@@ -400,6 +422,13 @@ def run_scenario(
                 fc_meta.update(sitl_fc.preflight(ccfg, should_stop=stopped, tick=tick))
             except bf.SitlError as exc:
                 raise SimError(str(exc)) from None
+            fc_meta["preflight_steal"] = steal = host_steal_share(*host_before)
+            if steal is not None and steal > STEAL_WARN and announce is not None:
+                announce(
+                    f"loadcam sim: warning: the hypervisor took {steal:.0%} of this host's CPU "
+                    "time during the firmware's start (steal): expect RC and FDM gaps that no "
+                    "priority inside this machine prevents (docs/fc-setup.md §8)"
+                )
         children.append(
             _spawn(
                 "track",

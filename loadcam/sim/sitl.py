@@ -304,6 +304,10 @@ class FdmLink:
             self._tx.sendto(fdm_packet(quad, state, FDM_TIMESTAMP_S), self.fdm_addr)
             k.fdm_sent += 1
 
+    def resume(self) -> None:
+        """FDM goes out again after a hold (a firmware restart): the hold is no gap."""
+        self._last_fdm = None if self._last_fdm is None else time.monotonic()
+
     def close(self) -> None:
         self._rx.close()
         self._tx.close()
@@ -535,6 +539,7 @@ class BetaflightSitl:
                 self.boot_s = time.monotonic() - t0
                 if self.bridge is not None:
                     self.bridge.set_firmware_pid(self.proc.pid)
+                    self.bridge.hold_fdm(False)
                 return
             time.sleep(0.2)
         raise _BootFailed(f"no MSP answer in {BOOT_TIMEOUT_S:.0f} s")
@@ -542,6 +547,10 @@ class BetaflightSitl:
     def restart(self, why: str) -> None:
         """Stop the firmware process and start it again (same saved configuration)."""
         self.restarts.append(why)
+        if self.bridge is not None:
+            # No FDM into a booting firmware: before its IMU driver is up, a packet makes
+            # the SITL dereference a null device (SIGSEGV); resumed once MSP answers.
+            self.bridge.hold_fdm(True)
         self._stop_process()
         self._boot()
 
@@ -737,4 +746,23 @@ def flight_summary(run_dir: Path) -> dict[str, Any] | None:
         "bridge_paused_s": r(link.get("paused_s"), 2),
         "max_state_delay_ms": r(world.get("max_source_delay_ms")),
         "states_skipped": link.get("ring_skipped"),
+        # Why the long gaps happened (loadcam.timing.StallMeter) and what the host took.
+        "rc_gap_causes": _causes(counters, "rc_gaps_over_100ms_"),
+        "fdm_gap_causes": _causes(link, "fdm_gaps_over_100ms_"),
+        "host_steal_s": link.get("host_steal_s"),
+        "pose_from": fc.get("pose_from"),
+        "max_pose_gap_ms": r(link.get("max_pose_gap_ms"))
+        if link.get("poses")
+        else r(1000 * world["max_pose_gap_s"])
+        if "max_pose_gap_s" in world
+        else None,
+        "rt_share": link.get("rt_share"),
+        "gc_max_pause_ms": {
+            "control": counters.get("gc_max_pause_ms"),
+            "bridge": link.get("gc_max_pause_ms"),
+        },
     }
+
+
+def _causes(counts: dict[str, Any], prefix: str) -> dict[str, int]:
+    return {c: int(counts.get(prefix + c) or 0) for c in ("steal", "runnable", "other")}

@@ -20,7 +20,9 @@ vertical speed.
   new states every ``FOLLOW_PERIOD_S`` and treats each as a step of its own (pose, truth,
   capture fall due as usual); simulated time and pauses are the source's.
 * ``vehicle/pose`` at ``sim.pose_rate_hz``: position with ``sim.pose_noise_m`` noise,
-  velocity and yaw (a motion-capture stand-in), stamped at the state's instant.
+  velocity and yaw (a motion-capture stand-in), stamped at the state's instant. With a
+  source that publishes it itself (the SITL bridge, at real-time priority: the controller
+  flies on it, and this process may starve on a loaded host) the world does not.
 * ``sim/truth`` at ``sim.truth_rate_hz``: ``t_sim_s``, ``vehicle_pos_ned_m``,
   ``vehicle_vel_ned_m_s``, ``load_ned_m`` (attachment -> load), ``load_pos_ned_m``,
   ``swing_rad`` (docs/design.md §3), ``swing_deg`` (from the vertical), ``attitude_rad``,
@@ -101,6 +103,11 @@ class StateSource(Protocol):
     @property
     def failed(self) -> str: ...
 
+    @property
+    def publishes_pose(self) -> bool:
+        """Whether the source publishes ``vehicle/pose`` itself (then the world does not)."""
+        ...
+
 
 class Publisher(Protocol):
     def publish(self, topic: str, fields: dict[str, Any], *, t_ns: int | None = None) -> object: ...
@@ -153,6 +160,23 @@ def start_position(cfg: Config) -> tuple[float, float, float]:
     n, e, d = cfg.sim.start_ned_m
     lowest = -(max(true_cable_length_m(cfg), cfg.load.cable_length_m) + cfg.sim.min_load_height_m)
     return n, e, min(d, lowest)
+
+
+def pose_fields(state: ph.SimState, cfg: Config, rng: np.random.Generator) -> dict[str, Any]:
+    """``vehicle/pose`` of ``state``: position and velocity with the configured noise
+    (``sim.pose_noise_m``, ``sim.pose_vel_noise_m_s``), yaw. The world publishes it, or
+    the SITL bridge does (:mod:`loadcam.sim.bridge`, the pose off this process's path)."""
+    pos, vel = state.vehicle_pos, state.vehicle_vel
+    if cfg.sim.pose_noise_m > 0:
+        pos = pos + rng.normal(0.0, cfg.sim.pose_noise_m, 3)
+    if cfg.sim.pose_vel_noise_m_s > 0:
+        vel = vel + rng.normal(0.0, cfg.sim.pose_vel_noise_m_s, 3)
+    return {
+        "pos_ned_m": [float(v) for v in pos],
+        "vel_ned_m_s": [float(v) for v in vel],
+        "yaw_rad": state.attitude[2],
+        "source": "sim",
+    }
 
 
 @dataclass
@@ -421,7 +445,8 @@ class World:
         t = state.t_s
         if t >= self._next_pose:
             self._next_pose += 1.0 / self.cfg.sim.pose_rate_hz
-            self._publish_pose(state)
+            if not (self.source is not None and self.source.publishes_pose):
+                self._publish_pose(state)
         if t >= self._next_truth:
             self._next_truth += 1.0 / self.cfg.sim.truth_rate_hz
             self._publish_truth(state, info)
@@ -451,22 +476,8 @@ class World:
         )
 
     def _publish_pose(self, state: ph.SimState) -> None:
-        noise = self.cfg.sim.pose_noise_m
-        pos = state.vehicle_pos
-        if noise > 0:
-            pos = pos + self._rng.normal(0.0, noise, 3)
-        vel = state.vehicle_vel
-        if self.cfg.sim.pose_vel_noise_m_s > 0:
-            vel = vel + self._rng.normal(0.0, self.cfg.sim.pose_vel_noise_m_s, 3)
         self.bus.publish(
-            "vehicle/pose",
-            {
-                "pos_ned_m": [float(v) for v in pos],
-                "vel_ned_m_s": [float(v) for v in vel],
-                "yaw_rad": state.attitude[2],
-                "source": "sim",
-            },
-            t_ns=self.host_ns(state.t_s),
+            "vehicle/pose", pose_fields(state, self.cfg, self._rng), t_ns=self.host_ns(state.t_s)
         )
         self.counters.poses += 1
         sent = now_ns()

@@ -186,6 +186,17 @@ class _Recorder:
         self.bus.put_raw(topic, payload, attachment)
 
 
+def _close_all(motors: socket.socket, world: World, b: br.Bridge, ground: Bus, bus: Bus) -> dict:  # type: ignore[type-arg]
+    """Tear a world-with-bridge test down in order; the bridge's stats."""
+    motors.close()
+    world.stop()
+    stats = b.stop()
+    b.close()
+    ground.close()
+    bus.close()
+    return stats
+
+
 def test_world_follows_the_bridge_and_publishes_its_states(
     tmp_path: Path, fdm_port: socket.socket, stand_in: subprocess.Popen[bytes]
 ) -> None:
@@ -229,12 +240,7 @@ def test_world_follows_the_bridge_and_publishes_its_states(
         assert world.counters.source_states == world.counters.steps
         print("world:", dataclasses.asdict(world.counters))
     finally:
-        motors.close()
-        world.stop()
-        stats = b.stop()
-        b.close()
-        ground.close()
-        bus.close()
+        stats = _close_all(motors, world, b, ground, bus)
     assert stats["ring_skipped"] == 0 and stats["ring_torn"] == 0
 
 
@@ -280,12 +286,7 @@ def test_bridge_publishes_the_pose_and_the_world_does_not(
         phys_dt = 1.0 / cfg.sim.physics_hz
         assert all(abs(t / phys_dt - round(t / phys_dt)) < 1e-3 for t in t_rel)  # at a state
     finally:
-        motors.close()
-        world.stop()
-        stats = b.stop()
-        b.close()
-        ground.close()
-        bus.close()
+        stats = _close_all(motors, world, b, ground, bus)
     assert stats["poses"] >= len(got) and stats["pose_errors"] == 0
     assert {"gc_collections", "host_steal_s", "fdm_gaps_over_100ms_steal"} <= set(stats)
 

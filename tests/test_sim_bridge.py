@@ -214,8 +214,8 @@ def test_world_follows_the_bridge_and_publishes_its_states(
     world = World(cfg, fc, _Recorder(bus), source=b)
     motors = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
+        world.controls.held = True  # on the stand from the start: it must not climb
         world.start()
-        world.controls.held = True  # on the stand: it must not climb
         deadline = time.monotonic() + 30.0
         while time.monotonic() < deadline:
             fdm_port.recvfrom(256)

@@ -47,7 +47,7 @@ import signal
 import subprocess
 import sys
 import time
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import IO, Any
 
@@ -319,6 +319,35 @@ def _open_pose_bus(cfg: Any, msg: dict[str, Any], out: IO[str]) -> _PosePublishe
     return pub
 
 
+@dataclass
+class _Commanded:
+    """What the simulator's commands set, in either phase (before and after ``go``)."""
+
+    fw_pid: int
+    held: bool = False
+    push: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    push_until_ns: int = -1
+    others: list[int] = field(default_factory=list)  # stopped if the simulator dies
+    hold_fdm: bool = False  # no FDM while the firmware restarts (Bridge.hold_fdm)
+
+    def apply(self, msg: dict[str, Any], link: bf.FdmLink, stats: BridgeStats) -> None:
+        if "controls" in msg:
+            c = msg["controls"]
+            self.held = bool(c.get("held", False))
+            p = c.get("push_ned_n") or (0.0, 0.0, 0.0)
+            self.push = (float(p[0]), float(p[1]), float(p[2]))
+            self.push_until_ns = int(c.get("push_until_ns", -1))
+        if "firmware_pid" in msg:
+            self.fw_pid = int(msg["firmware_pid"])
+        if "hold_fdm" in msg:
+            self.hold_fdm = bool(msg["hold_fdm"])
+            stats.fdm_holds += self.hold_fdm
+            if not self.hold_fdm:
+                link.resume()
+        if "stop_with" in msg:
+            self.others = [int(p) for p in msg["stop_with"]]
+
+
 def run_bridge(
     cfg: Any,
     ring: StateRing,
@@ -346,18 +375,19 @@ def run_bridge(
     )
     rng = np.random.default_rng(cfg.sim.seed)
     gust = np.zeros(3)
-    held, push, push_until_ns = False, (0.0, 0.0, 0.0), -1
-    others: list[int] = []  # the run's other processes, stopped if the simulator dies
+    cmd = _Commanded(fw_pid=fw_pid)
     pose: _PosePublisher | None = None
-    hold_fdm = False  # no FDM while the firmware restarts (Bridge.hold_fdm)
+    # Start-up is done: no full collection walks the imports mid-flight; count the rest.
+    freeze_heap()
+    gcp = GcPauses()
     _reply(out, ready={"pid": os.getpid(), "scheduling": stats.scheduling, "dt_s": dt})
     t0_ns = -1
     while t0_ns < 0:  # wait for the world's start
         for msg in commands.poll(0.5):
-            if "firmware_pid" in msg:
-                fw_pid = int(msg["firmware_pid"])
+            cmd.apply(msg, link, stats)
             if "pose_bus" in msg and pose is None:
                 pose = _open_pose_bus(cfg, msg, out)
+                freeze_heap()  # the session's objects too
             if "go" in msg:
                 t0_ns = int(msg["go"])
             if "stop" in msg:
@@ -365,18 +395,17 @@ def run_bridge(
                 link.close()
                 if pose is not None:
                     pose.close()
+                gcp.close()
                 return 0
         if commands.eof:
-            _orphaned(fw_pid, others)
+            _orphaned(cmd.fw_pid, cmd.others)
             link.close()
             if pose is not None:
                 pose.close()
+            gcp.close()
             return 1
     rec = np.zeros(RECORD)
     step_s_total = 0.0
-    # Start-up is done: no full collection walks the imports mid-flight; count the rest.
-    freeze_heap()
-    gcp = GcPauses()
     stalls = StallMeter()
     steal0 = stalls.steal_s()
     stats.rt_share = rt_share()
@@ -403,20 +432,20 @@ def run_bridge(
             wind = np.asarray(gust_params.mean_ned_m_s) + gust
             inputs = ph.Inputs(
                 motors_on=link.armed,
-                held=held,
+                held=cmd.held,
                 wind_ned_m_s=(float(wind[0]), float(wind[1]), float(wind[2])),
-                load_force_ned_n=push if host_t < push_until_ns else (0.0, 0.0, 0.0),
+                load_force_ned_n=cmd.push if host_t < cmd.push_until_ns else (0.0, 0.0, 0.0),
             )
             state, info = quad.step(state, motors, inputs, params, dt)
             long_gaps = link.counters.fdm_gaps_over_100ms
-            if not hold_fdm:
+            if not cmd.hold_fdm:
                 link.send_fdm(quad, state)
             sent = now_ns()
             if not first_fdm_ns:
                 first_fdm_ns = sent
             elif link.counters.fdm_gaps_over_100ms > long_gaps:  # why the link saw one
-                field = f"fdm_gaps_over_100ms_{stalls.explain((sent - last_sent_ns) / 1e9)}"
-                setattr(stats, field, getattr(stats, field) + 1)
+                name = f"fdm_gaps_over_100ms_{stalls.explain((sent - last_sent_ns) / 1e9)}"
+                setattr(stats, name, getattr(stats, name) + 1)
             last_sent_ns = sent
             w = (sent - first_fdm_ns) // 1_000_000_000
             windows[w] = windows.get(w, 0) + 1
@@ -438,21 +467,7 @@ def run_bridge(
             step_s_total += cost
             stats.max_step_ms = max(stats.max_step_ms, 1000 * cost)
         for msg in commands.poll(0.0):
-            if "controls" in msg:
-                c = msg["controls"]
-                held = bool(c.get("held", False))
-                p = c.get("push_ned_n") or (0.0, 0.0, 0.0)
-                push = (float(p[0]), float(p[1]), float(p[2]))
-                push_until_ns = int(c.get("push_until_ns", -1))
-            if "firmware_pid" in msg:
-                fw_pid = int(msg["firmware_pid"])
-            if "hold_fdm" in msg:
-                hold_fdm = bool(msg["hold_fdm"])
-                stats.fdm_holds += hold_fdm
-                if not hold_fdm:
-                    link.resume()
-            if "stop_with" in msg:
-                others = [int(p) for p in msg["stop_with"]]
+            cmd.apply(msg, link, stats)
             if "stop" in msg:
                 stop = "stop command"
         if commands.eof:
@@ -481,7 +496,7 @@ def run_bridge(
     if pose is not None:
         pose.close()
     if commands.eof:
-        _orphaned(fw_pid, others)
+        _orphaned(cmd.fw_pid, cmd.others)
         return 1
     _reply(out, stats=asdict(stats))
     return 0

@@ -19,3 +19,11 @@ def test_quick_bench_reports_bytes_and_uart_limits() -> None:
     # 115200 baud / 10 bits = 11520 B/s; 46 B per stop-and-wait cycle -> 250.4 cycles/s.
     assert r["uart_115200"]["max_cycles_s_stop_and_wait"] == 250.4
     assert r["uart_115200"]["max_cycles_s_full_duplex"] == round(11520 / 28, 1)
+    # The serial-task model: at most one command per run, so never above the ceiling
+    # (2 commands per cycle, 3 with the MSP pose); a rate the link keeps is not asserted.
+    serial = r["serial_task"]
+    assert set(serial) == {"100", "1000"}
+    for rate, fig in serial.items():
+        assert fig["ceiling_cycles_s"] == int(rate) / 2
+        assert 0 < fig["cycles_s"] <= fig["ceiling_cycles_s"] * 1.1
+        assert 0 < fig["cycles_s_with_msp_pose"] <= fig["ceiling_with_msp_pose"] * 1.1

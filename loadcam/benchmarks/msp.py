@@ -11,6 +11,12 @@ full-duplex ceiling (the busier direction only). The FC runs in this same proces
 server thread competes with the client for the interpreter), so the loopback rates are a
 floor; a pty does not pace bytes at its nominal baud rate, hence the computed UART
 figures. Target: >= 1000 pipelined cycles/s on TCP loopback.
+
+``serial_task``: the same pipelined cycle against the simulated FC with its model of the
+firmware's serial task (one MSP command per run at ``serial_update_rate_hz``, Betaflight
+``msp_serial.c``), alone and with the outdoor MSP pose read (MSP_MULTIPLE_MSP of RAW_GPS
+and ALTITUDE) each cycle, beside the ceilings those rates allow: 2 and 3 commands per
+cycle (docs/fc-setup.md §2c).
 """
 
 from __future__ import annotations
@@ -22,7 +28,7 @@ from typing import Any
 
 from loadcam.msp.client import MspClient
 from loadcam.msp.codec import Direction, MspFrame, MspParser, encode_frame
-from loadcam.msp.messages import MspAttitude, RcCommand
+from loadcam.msp.messages import Cmd, MspAttitude, RcCommand
 from loadcam.sim.fc import SimFlightController
 from loadcam.types import Attitude
 
@@ -92,6 +98,53 @@ def _link_figures(name: str, url: str, n: int) -> dict[str, Any]:
     return fig
 
 
+SERIAL_RATES_HZ = (100, 250, 500, 1000, 2000)
+
+
+def _serial_task_figures(rates: tuple[int, ...], seconds: float) -> dict[str, Any]:
+    """Cycles/s against the serial-task model at each rate, for ``seconds`` each."""
+    out: dict[str, Any] = {}
+    for rate in rates:
+        fc = SimFlightController(msp_rate_hz=rate, rx_loss_s=60.0)
+        try:
+            port = fc.serve_tcp("127.0.0.1", 0)
+            with MspClient(f"tcp://127.0.0.1:{port}", timeout_s=0.5, retries=2) as c:
+                c.api_version()
+
+                def alone(c: MspClient = c) -> None:
+                    c.cycle(RC)
+
+                def with_pose(c: MspClient = c) -> None:
+                    c.cycle(RC)
+                    c.read_many((Cmd.RAW_GPS, Cmd.ALTITUDE))
+
+                cycle = _rate_for(seconds, alone)
+                pose = _rate_for(seconds, with_pose)
+        finally:
+            fc.close()
+        out[str(rate)] = {
+            "cycles_s": round(cycle, 1),
+            "ceiling_cycles_s": rate / 2,
+            "cycles_s_with_msp_pose": round(pose, 1),
+            "ceiling_with_msp_pose": round(rate / 3, 1),
+        }
+        print(
+            f"  serial task {rate:4d} Hz: {cycle:6.1f} cycles/s (ceiling {rate / 2:.0f}), "
+            f"with the MSP pose {pose:6.1f}/s (ceiling {rate / 3:.0f})",
+            flush=True,
+        )
+    return out
+
+
+def _rate_for(seconds: float, fn: Callable[[], object]) -> float:
+    n = 0
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        fn()
+        n += 1
+    return n / (time.perf_counter() - t0)
+
+
 def _codec_rate(n: int) -> float:
     """Encode + parse ATTITUDE reply frames in memory (no I/O): the codec's own ceiling."""
     parser = MspParser()
@@ -131,6 +184,8 @@ def run(quick: bool = False) -> dict[str, Any]:
         "max_cycles_s_full_duplex": round(bytes_s / max(tx, rx), 1),
     }
     results["uart_115200"] = uart
+    rates = (100, 1000) if quick else SERIAL_RATES_HZ
+    results["serial_task"] = _serial_task_figures(rates, 0.5 if quick else 2.0)
     results["codec_frames_s"] = round(codec, 1)
     results["target_cycles_s"] = TARGET_CYCLES_S
     results["target_met_tcp"] = results["tcp"]["cycles_s_pipelined"] >= TARGET_CYCLES_S

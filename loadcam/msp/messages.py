@@ -218,7 +218,9 @@ class Status:
     u16 CPU temperature °C. Fields the firmware did not send are None.
 
     iNAV's MSP_STATUS is the 11 common bytes only (its arming flags are in MSP2_INAV_STATUS,
-    and its MSP_STATUS_EX tail differs from Betaflight's), so ask iNAV for MSP_STATUS.
+    and its MSP_STATUS_EX tail differs from Betaflight's), so ask iNAV for MSP_STATUS. Its
+    sensor bits differ from bit 5 on (iNAV ``fc_msp_box.c`` ``packSensorStatus``: 5 optical
+    flow, 6 pitot, 7 temperature, 15 hardware failure; Betaflight's 5 is the gyro).
 
     Bit 0 of ``flight_mode_flags`` is ARM on Betaflight (BOXARM is always the first active
     box that ``packFlightModeFlags`` serialises).

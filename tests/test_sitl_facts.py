@@ -1,5 +1,8 @@
-"""The SITL's configuration step (``loadcam/sim/sitl.py`` ``configure_firmware``): no FDM
-reaches the firmware while it configures, and a crashed run is reported and run again.
+"""Firmware facts loadcam relies on, and the SITL's configuration step
+(``loadcam/sim/sitl.py`` ``configure_firmware``): no FDM reaches the firmware while it
+configures, and a crashed run is reported and run again; the MSP control cycles per second
+the firmware allows at two ``serial_update_rate_hz`` (docs/fc-setup.md §2c; printed with
+``-s``, never asserted beyond the one-command-per-run ceiling).
 
 The CI tests run a stand-in for the firmware's ``--config`` mode: a real process that binds
 its FDM port the way the SITL does (``SO_REUSEADDR``, ``udplink.c``), and, like the SITL
@@ -13,8 +16,10 @@ from __future__ import annotations
 import os
 import socket
 import struct
+import subprocess
 import sys
 import threading
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -22,6 +27,7 @@ import pytest
 from conftest import free_port
 
 from loadcam.config import load_config
+from loadcam.msp import Cmd, MspClient, MspError, RcCommand
 from loadcam.sim import sitl
 
 STANDIN = """\
@@ -145,13 +151,59 @@ def test_a_port_held_by_another_firmware_is_named(tmp_path: Path, fdm_port: int)
 
 
 BINARY = os.environ.get(sitl.ENV_VAR, "")
-
-
-@pytest.mark.sitl
-@pytest.mark.skipif(
+firmware_only = pytest.mark.skipif(
     not (BINARY and os.access(BINARY, os.X_OK)),
     reason=f"{sitl.ENV_VAR} does not name a Betaflight SITL binary (build it yourself)",
 )
+
+
+@pytest.mark.parametrize("rate_hz", [100, 1000])
+@pytest.mark.sitl
+@firmware_only
+def test_msp_cycles_per_second_at_the_serial_rate(tmp_path: Path, rate_hz: int) -> None:
+    lines = [ln for ln in sitl.generated_cli(load_config(None)) if ln.strip() != "save"]
+    sitl.configure_firmware(
+        Path(BINARY), tmp_path, [*lines, f"set serial_update_rate_hz = {rate_hz}", "save"]
+    )
+    with (tmp_path / "betaflight.log").open("wb") as log:
+        proc = subprocess.Popen([BINARY], cwd=tmp_path, stdout=log, stderr=subprocess.STDOUT)
+    try:
+        url = f"tcp://127.0.0.1:{sitl.MSP_PORT}"
+        deadline = time.monotonic() + sitl.BOOT_TIMEOUT_S
+        while True:  # the port listens before the firmware's TCP thread accepts
+            try:
+                with MspClient(url, timeout_s=0.3, retries=1, down_after=0) as probe:
+                    probe.api_version()
+                break
+            except MspError:
+                assert time.monotonic() < deadline, "the SITL never answered MSP"
+                time.sleep(0.2)
+        rc = RcCommand(throttle=1000, aux=(1000,))
+        with MspClient(url, timeout_s=0.5) as c:
+            c.api_version()
+            rates = []
+            for pose in (False, True):
+                n, t0 = 0, time.monotonic()
+                while time.monotonic() - t0 < 3.0:
+                    c.cycle(rc)
+                    if pose:
+                        c.read_many((Cmd.RAW_GPS, Cmd.ALTITUDE))
+                    n += 1
+                rates.append(n / (time.monotonic() - t0))
+            timeouts = c.counters["timeouts"]
+    finally:
+        proc.terminate()
+        proc.wait(timeout=5)
+    print(
+        f"serial_update_rate_hz {rate_hz}: {rates[0]:.1f} cycles/s, "
+        f"{rates[1]:.1f} with the MSP pose read (timeouts {timeouts})"
+    )
+    assert 0 < rates[0] <= rate_hz / 2 * 1.1  # one MSP command per serial-task run
+    assert 0 < rates[1] <= rate_hz / 3 * 1.1
+
+
+@pytest.mark.sitl
+@firmware_only
 def test_the_real_firmware_configures_under_an_fdm_stream(tmp_path: Path) -> None:
     # Without the guard 5 of 10 such runs were killed by SIGSEGV on this firmware.
     lines = sitl.generated_cli(load_config(None))

@@ -106,6 +106,7 @@ class GcPauses:
 
 
 STALL_CAUSES = ("steal", "runnable", "other")
+STEAL_EVENT_S = 0.03  # steal on one CPU between two readings that counts as an event
 
 
 def rt_share(proc: str = "/proc/sys/kernel") -> float | None:
@@ -174,6 +175,9 @@ class StallMeter:
         self._readings: deque[tuple[int, list[float] | None, float | None]] = deque(maxlen=keep)
         self.counts = dict.fromkeys(STALL_CAUSES, 0)
         self.worst: tuple[float, str] = (0.0, "")  # the longest explained gap (s) and its cause
+        self.steal_events = 0  # times a CPU was taken for >= STEAL_EVENT_S (while sampled)
+        self.longest_steal_s = 0.0
+        self._burst: list[float] = []
 
     def steal_s(self) -> float | None:
         """All CPUs' steal time so far, s (None where the host does not say)."""
@@ -183,7 +187,25 @@ class StallMeter:
     def sample(self, force: bool = False) -> None:
         now = self._clock()
         if force or not self._readings or now - self._readings[-1][0] >= self._every_ns:
-            self._readings.append((now, self._read_steal(), self._read_wait()))
+            steal = self._read_steal()
+            last = self._readings[-1][1] if self._readings else None
+            self._readings.append((now, steal, self._read_wait()))
+            if steal is not None and last is not None and len(steal) == len(last):
+                self._count_steal(steal, last)
+
+    def _count_steal(self, steal: list[float], last: list[float]) -> None:
+        """Steal events: a CPU losing >= ``STEAL_EVENT_S`` between two readings starts one
+        (if it was not in one already); its length is the steal until a quieter reading."""
+        if len(self._burst) != len(steal):
+            self._burst = [0.0] * len(steal)
+        for cpu, (a, b) in enumerate(zip(last, steal, strict=True)):
+            if b - a >= STEAL_EVENT_S:
+                if self._burst[cpu] == 0.0:
+                    self.steal_events += 1
+                self._burst[cpu] += b - a
+                self.longest_steal_s = max(self.longest_steal_s, self._burst[cpu])
+            else:
+                self._burst[cpu] = 0.0
 
     def explain(self, gap_s: float) -> str:
         """The cause of a gap of ``gap_s`` that ended just now (counted)."""

@@ -137,3 +137,18 @@ def test_rt_share_reads_the_kernel_cap(tmp_path):
     (tmp_path / "sched_rt_runtime_us").write_text("-1\n")
     assert rt_share(str(tmp_path)) is None  # not capped
     assert rt_share(str(tmp_path / "missing")) is None
+
+
+def test_stall_meter_counts_steal_events_and_their_length():
+    """The hypervisor takes CPU 0 for 100 ms (over three readings), later CPU 1 for 40 ms:
+    two events, the longest 100 ms; steal below 30 ms between readings is none."""
+    clock, kernel = FakeClock(), FakeKernel()
+    meter = _meter(clock, kernel)
+    for cpu, per_reading in ((0, (0.02, 0.05, 0.03, 0.0)), (1, (0.04, 0.0)), (0, (0.01,))):
+        for lost in per_reading:
+            kernel.steal[cpu] += lost
+            clock.t += 50_000_000
+            meter.sample()
+    meter.sample()
+    assert meter.steal_events == 2
+    assert meter.longest_steal_s == pytest.approx(0.08)  # the readings at or over 30 ms

@@ -192,6 +192,8 @@ class BridgeStats(bf.LinkCounters):
     fdm_gaps_over_100ms_runnable: int = 0
     fdm_gaps_over_100ms_other: int = 0
     host_steal_s: float = 0.0  # all CPUs' steal time during the run
+    steal_events: int = 0  # a CPU taken by the hypervisor for >= 30 ms (StallMeter)
+    longest_steal_ms: float = 0.0
     rt_share: float | None = None  # kernel.sched_rt_runtime_us / _period_us (None: no cap)
     fdm_holds: int = 0  # times FDM was held for a firmware restart
     poses: int = 0  # vehicle/pose messages this process published (0: the world did)
@@ -488,6 +490,7 @@ def run_bridge(
     steal1 = stalls.steal_s()
     if steal0 is not None and steal1 is not None:
         stats.host_steal_s = round(steal1 - steal0, 2)
+    stats.steal_events, stats.longest_steal_ms = stalls.steal_events, stalls.longest_steal_s * 1e3
     for k_, v in gcp.as_dict().items():
         setattr(stats, k_, v)
     gcp.close()

@@ -710,7 +710,8 @@ def host_stall_text(f: dict[str, Any]) -> str:
         f"{_fmt(f.get('max_pose_gap_ms'), ' ms')}; "
         f"host: gaps > 100 ms by cause: RC {causes(f.get('rc_gap_causes'))}; FDM "
         f"{causes(f.get('fdm_gap_causes'))}; steal {_fmt(f.get('host_steal_s'), ' s')} "
-        f"(all CPUs); real-time share {'uncapped' if share is None else f'{share:.0%}'}; "
+        f"(all CPUs; {_fmt(f.get('steal_events'))} events >= 30 ms, longest "
+        f"{_fmt(f.get('longest_steal_ms'), ' ms')}); real-time share {'uncapped' if share is None else f'{share:.0%}'}; "
         f"longest collector pause control {_fmt(gc_ms.get('control'), ' ms')}, "
         f"bridge {_fmt(gc_ms.get('bridge'), ' ms')}"
         + (

@@ -750,6 +750,8 @@ def flight_summary(run_dir: Path) -> dict[str, Any] | None:
         "rc_gap_causes": _causes(counters, "rc_gaps_over_100ms_"),
         "fdm_gap_causes": _causes(link, "fdm_gaps_over_100ms_"),
         "host_steal_s": link.get("host_steal_s"),
+        "steal_events": link.get("steal_events"),
+        "longest_steal_ms": r(link.get("longest_steal_ms"), 0),
         "pose_from": fc.get("pose_from"),
         "max_pose_gap_ms": r(link.get("max_pose_gap_ms"))
         if link.get("poses")

@@ -35,6 +35,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--quick", action="store_true", help="fewer repetitions (a smoke run)")
     parser.add_argument(
+        "--seed",
+        type=int,
+        metavar="N",
+        help="accuracy: the variation set's seed (default 2026; docs/vision.md says which "
+        "seeds are for tuning and which are held out)",
+    )
+    parser.add_argument(
         "--report-json", metavar="PATH", help="also write all figures to PATH as JSON"
     )
     # `--json PATH` of earlier releases (elsewhere --json means JSON on stdout): hidden alias.
@@ -50,10 +57,16 @@ def run(args: argparse.Namespace) -> int:
     results: dict[str, object] = {
         "machine": {"python": sys.version.split()[0], "platform": platform.platform()}
     }
+    seed = getattr(args, "seed", None)
+    if seed is not None and names != ["accuracy"]:
+        raise CliError("--seed is the accuracy benchmark's: run `loadcam bench accuracy --seed N`")
     for name in names:
         print(f"== bench {name}: {BENCHMARKS[name]}", flush=True)
         module = importlib.import_module(f"loadcam.benchmarks.{name}")
-        results[name] = module.run(quick=args.quick)
+        if seed is not None:
+            results[name] = module.run(quick=args.quick, seed=seed)
+        else:
+            results[name] = module.run(quick=args.quick)
     if args.report_json:
         write_report_json(args.report_json, results)
     return 0

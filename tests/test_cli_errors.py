@@ -91,6 +91,11 @@ CASES: list[Case] = [
         # commands, the non-UTF-8 file (the item that used to crash) on every one
         if cmd in ("track", "doctor") or bad_id == "jpeg"
     ),
+    # bench --seed is the accuracy benchmark's alone
+    Case(
+        "bench-seed-not-accuracy", ["bench", "msp", "--seed", "5"], 2,
+        "--seed is the accuracy benchmark's", one_line=True,
+    ),
     # monitor --replay: the wrong kind of file, not text at all, missing
     Case(
         "monitor-replay-jpeg", ["monitor", "--replay", "{tmp}/a.jpg"], 2,

@@ -203,6 +203,15 @@ class DetectConfig:
         "against a 0.75 ellipse, 0.45 against a 0.6 one); needs the tracker's geometry; "
         "0 disables",
     )
+    min_shading: float = key(
+        0.005,
+        lo=0.0,
+        hi=1.0,
+        doc="soft gate on the load's shading while acquiring: the spread of V a lit sphere's "
+        "normals explain across the inner 70 % of the blob, over its mean V (a sphere 0.007-0.3, "
+        "a flat patch of the same outline about 0.01); 0.04 is needed when the outline is off "
+        "the sphere's; needs the tracker's geometry; 0 disables (for a flat printed target)",
+    )
     edge_fit: bool = key(
         True,
         doc="a blob cut by the image edge: centre from the ellipse fitted to its uncut outline",

@@ -10,9 +10,10 @@ import math
 import numpy as np
 import pytest
 
-from loadcam.benchmarks.accuracy import variation_scene
+from loadcam.benchmarks.accuracy import variation_scene, variation_scenes
 from loadcam.config import Config
 from loadcam.detect import Hint, detect
+from loadcam.detect.tuning import explain_miss
 from loadcam.geometry import Rig, camera_from_config, load_from_swing, pixel_from_load
 from loadcam.render import GroundPatch, Scene, render
 from loadcam.track.pipeline import Tracker
@@ -208,16 +209,95 @@ def test_a_lumpy_patch_trimmed_round_by_a_wide_opening_is_no_load() -> None:
     assert not msg.valid
 
 
+def _off(**detect: float) -> Config:
+    return dataclasses.replace(CFG, detect=dataclasses.replace(CFG.detect, **detect))
+
+
 def test_an_elliptic_patch_of_the_loads_size_is_not_the_sphere() -> None:
     """A flat dark ellipse (aspect 0.6) of the load's apparent size near the image centre:
     a sphere there would project to a near circle, so the outline gate
-    (``detect.max_outline_mismatch``) rejects it. Without the gate it is a false detection."""
+    (``detect.max_outline_mismatch``) rejects it (the shading gate off, to see this one).
+    With both gates off it is a false detection."""
     sc = scene(-300.0, 240.0, patches=(patch_beside(200, 200, "ellipse", 0.6),))
     image, truth = render(sc, CFG)
     assert not truth["visible"]
-    off = dataclasses.replace(CFG, detect=dataclasses.replace(CFG.detect, max_outline_mismatch=0))
+    off = _off(max_outline_mismatch=0, min_shading=0)
     assert Tracker(off).process(Frame(image, 0, 0)).valid  # the premise: shape alone passes it
-    tracker = Tracker(CFG)
+    tracker = Tracker(_off(min_shading=0))
     msg = tracker.process(Frame(image, 0, 0))
     assert not msg.valid and msg.reason == "bad_shape"
     assert tracker.counters["misses_by_gate"] == {"outline": 1}
+
+
+def test_a_flat_round_patch_of_the_loads_size_is_not_the_sphere() -> None:
+    """A flat dark ellipse of aspect 0.9 (a stain, a lid) of the load's apparent size: its
+    outline is close enough to a sphere's to pass the outline gate, but off it enough
+    (mismatch 0.13) that the shading gate (``detect.min_shading``) wants clear shading, and
+    it is evenly dark, where a lit sphere is brighter towards the sun. The gate rejects it
+    and says so; the load itself passes it."""
+    sc = scene(-300.0, 240.0, patches=(patch_beside(200, 200, "ellipse", 0.9),))
+    image, truth = render(sc, CFG)
+    assert not truth["visible"]
+    assert Tracker(_off(min_shading=0)).process(Frame(image, 0, 0)).valid  # the premise
+    tracker = Tracker(CFG)
+    msg = tracker.process(Frame(image, 0, 0))
+    assert not msg.valid and msg.reason == "bad_shape"
+    assert tracker.counters["misses_by_gate"] == {"shading": 1}
+    reject = tracker.last_result.best_reject
+    assert reject is not None and reject["shading_raw"] < reject["shading_need"]
+    assert "weakest: shading" in explain_miss(reject, CFG.detect)
+    assert "detect.min_shading" in explain_miss(reject, CFG.detect)
+    load, truth = render(scene(200.0, 200.0), CFG)
+    found = Tracker(CFG).process(Frame(load, 0, 0))
+    assert found.valid and found.pixel is not None
+    assert math.dist(found.pixel, truth["pixel"]) < 1.0
+
+
+# Black loads of the tuning seeds (7, 8, 9) merged with a dark rectangle, a cross or a big
+# dark disc, most with a light cord's slit and a highlight as well, which session 2's
+# detector missed: the rim search in the image's edges needed 70 % of the circle and a
+# full disc. 7/366, 8/330 and 8/454 (at the image edge) are found by the rim in the blob's
+# outline; 8/732 and 9/670 by the edges with the slit and highlight allowed.
+@pytest.mark.parametrize("seed,index", [(7, 366), (8, 330), (8, 454), (8, 732), (9, 670)])
+def test_a_black_load_merged_with_a_dark_patch_is_found(seed: int, index: int) -> None:
+    cfg, sc = _variation(seed, index)
+    image, truth = render(sc, cfg)
+    assert truth["visible_fraction"] >= 0.7
+    msg = Tracker(cfg).process(Frame(image, 0, 0, attitude=sc.attitude, gimbal_rad=sc.gimbal_rad))
+    assert msg.valid, msg.reason
+    assert msg.load_ned_m is not None
+    va, vb = np.asarray(msg.load_ned_m), np.asarray(sc.load_ned_m)
+    err = math.degrees(
+        math.acos(min(1.0, float(va @ vb / np.linalg.norm(va) / np.linalg.norm(vb))))
+    )
+    assert err < 0.5
+
+
+# Lumpy dark patches of the load's size (tuning seeds; the load out of view), whose outline
+# has half a circle of the load's radius in it: the merged rim search must not take them
+# (a dent inside the ring, too little beyond the circle, or flat shading).
+@pytest.mark.parametrize("seed,index", [(7, 11), (7, 249), (9, 212), (9, 740)])
+def test_a_lumpy_patch_is_no_merged_load(seed: int, index: int) -> None:
+    cfg, sc = _variation(seed, index)
+    image, truth = render(sc, cfg)
+    assert truth["visible_fraction"] == 0.0
+    msg = Tracker(cfg).process(Frame(image, 0, 0, attitude=sc.attitude, gimbal_rad=sc.gimbal_rad))
+    assert not msg.valid
+
+
+def test_the_flat_ellipses_come_from_a_second_stream() -> None:
+    """The variation set's flat ellipses (black loads only) do not change the scenes drawn
+    from the seed's first stream: the same seed gives the same scenes with and without them,
+    but for the added patches."""
+    rng = np.random.default_rng(7)
+    added = 0
+    for i, (cfg, sc, values) in enumerate(variation_scenes(7, 60)):
+        cfg0, sc0, values0 = variation_scene(rng, i)
+        assert values == values0 and cfg == cfg0
+        assert dataclasses.replace(sc, patches=sc0.patches) == sc0
+        extra = sc.patches[len(sc0.patches) :]
+        assert sc.patches[: len(sc0.patches)] == sc0.patches
+        assert not extra or values["load"] == "black"
+        assert all(p.shape == "ellipse" and p.aspect >= 0.6 for p in extra)
+        added += len(extra)
+    assert added > 0

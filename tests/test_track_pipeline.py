@@ -30,7 +30,11 @@ FPS_NS = 33_333_333
 
 
 def config(gimbal: str = "fixed", **detect: object) -> Config:
+    """The default config for drawn scenes: :func:`draw` fills the load's outline flat, so
+    the shading gate (``detect.min_shading``, for real and rendered spheres; tested in
+    test_detect_rendered.py) is off unless a test sets it."""
     cfg = Config()
+    detect = {"min_shading": 0.0, **detect}
     return dataclasses.replace(
         cfg,
         mount=dataclasses.replace(cfg.mount, gimbal=gimbal),

@@ -28,6 +28,7 @@ import dataclasses
 import itertools
 import math
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -39,6 +40,7 @@ from loadcam.capture.files import FolderSource
 from loadcam.config import Config, load_config
 from loadcam.geometry import load_from_swing
 from loadcam.render import Scene, random_patches, random_scene, render
+from loadcam.render.scene import flat_ellipses
 from loadcam.schema import Load
 from loadcam.timing import now_ns
 from loadcam.track.pipeline import Tracker
@@ -185,15 +187,20 @@ def _bgr_of_hue(hue: int) -> tuple[int, int, int]:
     return int(b), int(g), int(r)
 
 
-def variation_scene(rng: np.random.Generator, i: int) -> tuple[Config, Scene, dict[str, str]]:
+def variation_scene(
+    rng: np.random.Generator, i: int, flat_rng: np.random.Generator | None = None
+) -> tuple[Config, Scene, dict[str, str]]:
     """Scene ``i`` of the variation set: the benchmark scene (gimbal mode by turn, attitude
     <= 25 deg, swing <= 35 deg, dark patches, one in ten out of view) with every variation
     drawn at random: the camera 2-6 cm beside the attachment point and the cord (2-8 mm,
     light or dark) from it to the load; a glossy or matte load; legs (half the scenes);
     the load's colour and its thresholds (white on a dark ground); exposure 0.6-1.5 with a
-    white-balance cast and vignetting; no, wide (k1 -0.3) or pincushion lens. Returns the
-    config, the scene and the variation values (for per-variation recall)."""
+    white-balance cast and vignetting; no, wide (k1 -0.3) or pincushion lens. With
+    ``flat_rng`` (a second stream, so the scenes drawn from ``rng`` stay the same), black
+    loads also get 0-2 flat dark ellipses of their apparent size (:func:`flat_ellipses`).
+    Returns the config, the scene and the variation values (for per-variation recall)."""
     cfg, scene = bench_scene(rng, i)
+    n_flat = int(flat_rng.integers(0, 3)) if flat_rng is not None else 0
     load = str(rng.choice(list(LOAD_COLOURS)))
     cord = str(rng.choice(list(CORDS)))
     lens = str(rng.choice(list(DISTORTIONS)))
@@ -217,6 +224,11 @@ def variation_scene(rng: np.random.Generator, i: int) -> tuple[Config, Scene, di
         detect=dataclasses.replace(cfg.detect, hsv_lo=lo, hsv_hi=hi),
     )
     patches = scene.patches if load == "black" else ()
+    if load == "black" and n_flat and flat_rng is not None:
+        height = scene.height_above_ground_m
+        patches = patches + flat_ellipses(
+            flat_rng, scene.vehicle_ne_m, 0.5 * height, n_flat, load_equivalent_disc_m(cfg, height)
+        )
     objects = scene.objects
     if load not in ("black", "white"):
         # A ball of the load's own colour and size on the ground cannot be told from the
@@ -288,6 +300,15 @@ def reliability(answers: list[tuple[float, bool]]) -> list[dict[str, Any]]:
     return rows
 
 
+def variation_scenes(seed: int, n: int) -> Iterator[tuple[Config, Scene, dict[str, str]]]:
+    """The first ``n`` scenes of the variation set of ``seed`` (:func:`variation_scene`,
+    with the flat ellipses' second stream)."""
+    rng = np.random.default_rng(seed)
+    flat = np.random.default_rng([seed, 1])
+    for i in range(n):
+        yield variation_scene(rng, i, flat)
+
+
 def variation_set(n: int, renderer: str, seed: int = 2026) -> dict[str, Any]:
     """Track ``n`` scenes of the variation set rendered by ``renderer`` (``loadcam`` or
     ``mujoco``), each from scratch; the figures and per-variation recall."""
@@ -299,10 +320,8 @@ def variation_set(n: int, renderer: str, seed: int = 2026) -> dict[str, Any]:
     conf_ok: list[float] = []
     conf_false: list[float] = []
     answers: list[tuple[float, bool]] = []  # (confidence, the load's true direction)
-    rng = np.random.default_rng(seed)
     t_report = now_ns()
-    for i in range(n):
-        cfg, scene, values = variation_scene(rng, i)
+    for i, (cfg, scene, values) in enumerate(variation_scenes(seed, n)):
         image, truth = draw(scene, cfg)
         frame = Frame(image, i, 0, attitude=scene.attitude, gimbal_rad=scene.gimbal_rad)
         msg = Tracker(cfg).process(frame)
@@ -331,6 +350,7 @@ def variation_set(n: int, renderer: str, seed: int = 2026) -> dict[str, Any]:
     out["confidence_median_true"] = round(float(np.median(conf_ok)), 3) if conf_ok else None
     out["confidence_max_false"] = round(max(conf_false), 3) if conf_false else None
     out["reliability"] = reliability(answers)
+    out["seed"] = seed
     return out
 
 
@@ -376,7 +396,7 @@ def recordings(root: Path | None = None) -> dict[str, Any]:
     return out
 
 
-def run(quick: bool = False) -> dict[str, Any]:
+def run(quick: bool = False, seed: int = 2026) -> dict[str, Any]:
     n = 150 if quick else 1200
     print(
         f"accuracy: {n} random scenes (swing <= 35°, attitude <= 25°, all gimbal modes, noise on)",
@@ -384,7 +404,7 @@ def run(quick: bool = False) -> dict[str, Any]:
         flush=True,
     )
     result: dict[str, Any] = {"synthetic": synthetic(n), "recordings": recordings()}
-    result["renderers"] = renderers(100 if quick else 1000)
+    result["renderers"] = renderers(100 if quick else 1000, seed)
     s = result["synthetic"]
     p, f = s["swing_error_pinhole"], s["swing_error_fov_linear"]
     q = s["swing_error_pinhole_partly_in_view"]
@@ -420,9 +440,9 @@ def p_ok(value: float | None, target: float) -> bool:
 TARGETS = {"recall": 0.995, "false": 0.005, "median": 0.1, "p95": 0.5, "variation": 0.98}
 
 
-def renderers(n: int) -> dict[str, Any]:
-    """The variation set on both renderers, side by side (MuJoCo skipped with its reason
-    when it cannot render offscreen here)."""
+def renderers(n: int, seed: int = 2026) -> dict[str, Any]:
+    """The variation set of ``seed`` on both renderers, side by side (MuJoCo skipped with
+    its reason when it cannot render offscreen here)."""
     from loadcam.render.mjrender import unavailable_reason
 
     out: dict[str, Any] = {}
@@ -432,8 +452,10 @@ def renderers(n: int) -> dict[str, Any]:
             print(f"accuracy: mujoco: skipped ({why})", flush=True)
             out[name] = {"skipped": why}
             continue
-        print(f"accuracy: {name}: {n} variation scenes ...", file=sys.stderr, flush=True)
-        r = variation_set(n, name)
+        print(
+            f"accuracy: {name}: {n} variation scenes, seed {seed} ...", file=sys.stderr, flush=True
+        )
+        r = variation_set(n, name, seed)
         p = r["swing_error_pinhole"]
         r["targets_met"] = {
             "recall": r["recall"] is not None and r["recall"] >= TARGETS["recall"],
@@ -460,7 +482,7 @@ def renderers(n: int) -> dict[str, Any]:
         ("confidence median (true)", lambda r: r["confidence_median_true"], "", ""),
         ("confidence max (false)", lambda r: r["confidence_max_false"], "", ""),
     ]
-    print("accuracy: variation set, " + " | ".join(names), flush=True)
+    print(f"accuracy: variation set (seed {seed}), " + " | ".join(names), flush=True)
     for label, get, _, count in rows:
         cells = []
         for k in names:

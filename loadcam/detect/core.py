@@ -58,6 +58,7 @@ FACTORS = (
     "fit",
     "distance",
     "outline",
+    "shading",
     "shape",
 )
 
@@ -248,6 +249,122 @@ def _circle_by_edges(
     return (float(x0 + cx), float(y0 + cy)), residual
 
 
+# The rim of a load merged with a dark patch (``_circle_by_outline``): the share of the
+# circle's 32 sectors (inside the window) the blob's outline must follow, the share of the
+# disc the filled blob must cover, and the radii voted for (x the expected radius).
+_RIM_MIN_ARC = 0.5
+_RIM_MIN_COVER = 0.9
+_RIM_MIN_BEYOND = 0.15
+_RIM_RADII = (0.9, 1.0, 1.1)
+# The disc of a rim found in the image's edges must be this full of the mask (a cord's slit
+# and a highlight take some of it: two loads of seeds 8 and 9 were at 0.72 and 0.83).
+_EDGE_MIN_FILL = 0.7
+_EDGE_MIN_FILL_UNJUDGED = 0.97  # without the shading gate to check the rim (bare detect())
+
+
+def _circle_by_outline(
+    mask: np.ndarray,
+    contour: np.ndarray,
+    radius: float,
+    window: tuple[int, int, int, int],
+    image_wh: tuple[int, int],
+) -> tuple[tuple[float, float], float, float, float] | None:
+    """Find a disc of about ``radius`` px in a blob that is more than the load (the load
+    merged with a dark rectangle, a cross or a big disc, often with a cord's slit and a
+    highlight as well): the blob's outline follows the load's rim where the load meets the
+    ground. Each outline point votes for the centres ``_RIM_RADII`` x radius inside along
+    its normal; around the strongest vote the outline points on a circle, facing it, are
+    fitted with a circle. It must follow ``_RIM_MIN_ARC`` of the circle (the sectors inside
+    the window) and the filled blob must cover ``_RIM_MIN_COVER`` of its disc. Returns
+    (centre, radius, RMS residual px, arc share) in image pixels, or None."""
+    if radius < 4:
+        return None
+    x0, y0 = window[0], window[1]
+    bx, by, bw, bh = cv2.boundingRect(contour)
+    pad = 3
+    px0, py0 = max(bx - x0 - pad, 0), max(by - y0 - pad, 0)
+    px1 = min(bx - x0 + bw + pad, mask.shape[1])
+    py1 = min(by - y0 + bh + pad, mask.shape[0])
+    blob = np.zeros((py1 - py0, px1 - px0), np.uint8)
+    cv2.drawContours(blob, [contour], 0, 255, cv2.FILLED, offset=(-x0 - px0, -y0 - py0))
+    pts = contour.reshape(-1, 2) - (x0 + px0, y0 + py0)
+    # the window's (or image's) own edge is no rim
+    lo_x, lo_y = -px0, -py0
+    hi_x = min(window[2], image_wh[0] - x0) - 1 - px0
+    hi_y = min(window[3], image_wh[1] - y0) - 1 - py0
+    keep = (pts[:, 0] > lo_x) & (pts[:, 1] > lo_y) & (pts[:, 0] < hi_x) & (pts[:, 1] < hi_y)
+    pts = pts[keep]
+    if len(pts) < 16:
+        return None
+    smooth = cv2.GaussianBlur(blob.astype(np.float32), (0, 0), 2.0)
+    gx = cv2.Sobel(smooth, cv2.CV_32F, 1, 0, ksize=3)[pts[:, 1], pts[:, 0]]
+    gy = cv2.Sobel(smooth, cv2.CV_32F, 0, 1, ksize=3)[pts[:, 1], pts[:, 0]]
+    mag = np.hypot(gx, gy)
+    ok = mag > 1e-3
+    pts, gx, gy, mag = pts[ok], gx[ok], gy[ok], mag[ok]
+    if len(pts) < 16:
+        return None
+    nx, ny = gx / mag, gy / mag  # the inward normal (the blob is 255 inside)
+    p = pts.astype(np.float64)
+    h, w = blob.shape
+    votes = np.zeros((h, w), np.float32)
+    for k in _RIM_RADII:
+        vx = np.round(p[:, 0] + k * radius * nx).astype(np.intp)
+        vy = np.round(p[:, 1] + k * radius * ny).astype(np.intp)
+        inb = (vx >= 0) & (vy >= 0) & (vx < w) & (vy < h)
+        np.add.at(votes, (vy[inb], vx[inb]), 1.0)
+    votes = cv2.GaussianBlur(votes, (0, 0), max(1.0, 0.06 * radius))
+    iy, ix = np.unravel_index(int(np.argmax(votes)), votes.shape)
+    cx, cy, rad = float(ix), float(iy), radius
+    tol = max(1.5, 0.1 * radius)
+    sel = np.zeros(len(p), bool)
+    for _ in range(3):
+        dx, dy = p[:, 0] - cx, p[:, 1] - cy
+        d = np.hypot(dx, dy)
+        d[d == 0] = 1.0
+        facing = -(dx * nx + dy * ny) / d > 0.7  # the inward normal points at the centre
+        sel = (np.abs(d - rad) < tol) & facing
+        if int(sel.sum()) < 12:
+            return None
+        circle = _circle_fit(p[sel])
+        if circle is None or not 0.8 * radius <= circle[2] <= 1.2 * radius:
+            return None
+        cx, cy, rad = circle
+        tol = max(1.0, 0.06 * rad)
+    # the sectors of the circle inside the window, and those the outline follows
+    t = (np.arange(32) + 0.5) * (2 * math.pi / 32) - math.pi
+    sx, sy = cx + rad * np.cos(t), cy + rad * np.sin(t)
+    inside = (sx > lo_x) & (sy > lo_y) & (sx < hi_x) & (sy < hi_y)
+    if inside.sum() < 16:
+        return None
+    ang = np.arctan2(p[sel, 1] - cy, p[sel, 0] - cx)
+    sectors = ((ang + math.pi) * (32 / (2 * math.pi))).astype(np.intp) % 32
+    followed = np.zeros(32, bool)
+    followed[sectors] = True
+    arc = float((followed & inside).sum()) / float(inside.sum())
+    if arc < _RIM_MIN_ARC:
+        return None
+    # The load is dark all over: a ring just inside the rim must lie in the blob (but for a
+    # cord's slit), where a lumpy patch has dents; and the blob must be more than the load
+    # (else it was scored as itself).
+    ring = (np.arange(64) + 0.5) * (2 * math.pi / 64)
+    rx = np.round(cx + 0.88 * rad * np.cos(ring)).astype(np.intp)
+    ry = np.round(cy + 0.88 * rad * np.sin(ring)).astype(np.intp)
+    seen = (rx > lo_x) & (ry > lo_y) & (rx < hi_x) & (ry < hi_y)
+    seen &= (rx >= 0) & (ry >= 0) & (rx < w) & (ry < h)
+    if seen.sum() < 32:
+        return None
+    ring_cover = float((blob[ry[seen], rx[seen]] > 0).mean())
+    yy, xx = np.mgrid[0:h, 0:w]
+    far = (xx - cx) ** 2 + (yy - cy) ** 2 > (1.15 * rad) ** 2
+    beyond = float(np.count_nonzero(blob[far])) / (math.pi * rad * rad)
+    if ring_cover < _RIM_MIN_COVER or beyond < _RIM_MIN_BEYOND:
+        return None
+    res = np.hypot(p[sel, 0] - cx, p[sel, 1] - cy) - rad
+    rms = float(np.sqrt(np.mean(res * res)))
+    return (cx + x0 + px0, cy + y0 + py0), rad, rms, arc
+
+
 def _filled_share(mask: np.ndarray, centre: tuple[float, float], radius: float) -> float:
     """Share of the pixels within ``radius`` of ``centre`` (mask coordinates) that are set,
     over the part of that disc inside the mask (0 when less than half of it is)."""
@@ -276,6 +393,7 @@ GATES: dict[str, tuple[str, str, int]] = {
     "residual": ("residual_px_raw", "max_ellipse_residual_px", -1),
     "fit": ("inliers_raw", "", +1),
     "outline": ("outline_raw", "max_outline_mismatch", -1),
+    "shading": ("shading_raw", "min_shading", +1),
 }
 
 
@@ -613,6 +731,8 @@ def _score_blob(
 # On the tuning seeds 7-9 (1500 scenes) the true detections' mismatch had median 0.008 and
 # maximum 0.295 (a white load with a leg); the gate (0.35) and width keep that at 0.94.
 _W_OUTLINE = 0.02
+_SATURATED = 250  # V at or above this: clipped, no shading to see
+_SHADE_R = 0.7  # the share of the fitted ellipse whose shading is measured (not its rim)
 
 
 def _shape_matrix(a: float, b: float, angle_deg: float) -> np.ndarray:
@@ -659,6 +779,115 @@ def _outline_gate(cand: Candidate, params: DetectConfig, hint: Hint | None) -> C
     if params.max_outline_mismatch > 0:
         f = _logistic((params.max_outline_mismatch - d) / _W_OUTLINE)
     factors["outline"] = f
+    factors["score"] = cand.score * f
+    return dataclasses.replace(cand, score=cand.score * f, factors=factors)
+
+
+def sphere_shading(
+    image_bgr: np.ndarray,
+    params: DetectConfig,
+    centre: tuple[float, float],
+    factors: dict[str, float],
+) -> float | None:
+    """How much a candidate's brightness varies the way a lit sphere's does: the value V
+    (max of B, G, R) of its pixels inside the HSV range and below saturation, within
+    ``_SHADE_R`` of its fitted ellipse (clear of the rim, where the ground blends in), fitted
+    by least squares to a + b x + c y + d sqrt(1 - x^2 - y^2) (x, y across the ellipse: the
+    normal of a sphere seen through it); returns the spread (standard deviation) of the
+    fitted b x + c y + d z over the mean V. A sphere under the sun and the sky shows the
+    sun's share of its light across its disc (0.03-0.3 on the tuning seeds); a flat patch of
+    the same outline is even but for vignetting, noise and the odd shadow (median 0.01).
+    None when the candidate has no fitted ellipse, too few pixels, or clipped ones (a
+    saturated sensor shows no shading)."""
+    if "ellipse_a_px" not in factors:
+        return None
+    a, b = _SHADE_R * factors["ellipse_a_px"], _SHADE_R * factors["ellipse_b_px"]
+    if min(a, b) < 3.0:
+        return None
+    cx, cy = centre
+    t = math.radians(factors["ellipse_angle_deg"])
+    reach = max(a, b)
+    h, w = image_bgr.shape[:2]
+    x0, y0 = max(math.floor(cx - reach), 0), max(math.floor(cy - reach), 0)
+    x1, y1 = min(math.ceil(cx + reach) + 1, w), min(math.ceil(cy + reach) + 1, h)
+    if x1 - x0 < 4 or y1 - y0 < 4:
+        return None
+    patch = image_bgr[y0:y1, x0:x1]
+    value = patch.max(axis=2)
+    yy, xx = np.mgrid[y0:y1, x0:x1]
+    dx, dy = xx - cx, yy - cy
+    c, s = math.cos(t), math.sin(t)
+    u = (dx * c + dy * s) / a
+    v = (dy * c - dx * s) / b
+    r2 = u * u + v * v
+    disc = r2 < 1.0
+    inside = disc & (threshold(patch, params) > 0)
+    sel = inside & (value < _SATURATED)
+    n = int(np.count_nonzero(sel))
+    if n < 30 or n < 0.5 * np.count_nonzero(disc) or n < 0.97 * np.count_nonzero(inside):
+        return None
+    val = value[sel].astype(np.float64)
+    design = np.stack([np.ones(n), u[sel], v[sel], np.sqrt(1.0 - r2[sel])], axis=1)
+    coef, *_ = np.linalg.lstsq(design, val, rcond=None)
+    mean = float(val.mean())
+    if mean <= 1.0:
+        return None
+    return float((design[:, 1:] @ coef[1:]).std()) / mean
+
+
+# On the tuning seeds (7, 10, 11; 1500 scenes, our renderer with flat ellipses) the loads'
+# shading had 1st percentile 0.02-0.03 but went down to 0.007 for matte loads under a high
+# sun and a bright sky (seed 7 scene 895: the inner disc is evenly lit); the flat patches'
+# median was 0.01. So the gate alone is low (0.005). A candidate whose outline is off the
+# sphere's (outline mismatch above _OFF_OUTLINE; the loads' 99th percentile was 0.02 for
+# black, 0.16 for the others, the flat patches' median 0.2) must show clear shading,
+# _OFF_SHADING: together they rejected 118 of the 163 flat patches the other gates took
+# and 1 of 926 loads.
+_W_SHADING = 0.003
+_OFF_OUTLINE, _W_OFF_OUTLINE = 0.08, 0.01
+_OFF_SHADING = 0.04
+
+
+def _shading_known(params: DetectConfig, hint: Hint | None) -> bool:
+    """Whether the shading gate judges candidates: on (``detect.min_shading`` > 0) and the
+    tracker's geometry given (``Hint.outline_at``)."""
+    return params.min_shading > 0 and hint is not None and hint.outline_at is not None
+
+
+def _shading_gate(
+    cand: Candidate,
+    image_bgr: np.ndarray,
+    params: DetectConfig,
+    hint: Hint | None,
+    strict: bool = False,
+) -> Candidate:
+    """The shading factor on a passing candidate (:func:`sphere_shading` against
+    ``detect.min_shading``, or the stricter ``_OFF_SHADING`` when the outline is off the
+    sphere's or, ``strict``, for a rim found in a merged blob): the candidate with its score
+    multiplied by it. Like the outline
+    gate, only with the tracker's geometry (``Hint.outline_at``) and only while acquiring
+    (no prediction): a tracked load is where it was, and the ROI path stays cheap."""
+    if not _shading_known(params, hint):
+        return cand  # no tracker geometry: a bare detect() call (a drawn test scene)
+    if hint is not None and hint.predicted_px is not None and not strict:
+        return cand
+    factors = dict(cand.factors) if cand.factors is not None else {}
+    if "ellipse_a_px" not in factors:  # a rim found in a merged blob: a circle
+        r = math.sqrt(cand.area_px / math.pi)
+        factors.update(ellipse_a_px=r, ellipse_b_px=r, ellipse_angle_deg=0.0)
+    shade = sphere_shading(image_bgr, params, cand.pixel, factors)
+    if shade is None:
+        return cand
+    need = params.min_shading
+    if strict:  # a rim found in a merged blob: half a circle is a weaker hypothesis
+        need = max(need, _OFF_SHADING)
+    elif "outline_raw" in factors:
+        off = _logistic((factors["outline_raw"] - _OFF_OUTLINE) / _W_OFF_OUTLINE)
+        need += off * max(0.0, _OFF_SHADING - need)
+    f = _logistic((shade - need) / _W_SHADING)
+    factors["shading_raw"] = shade
+    factors["shading_need"] = need
+    factors["shading"] = f
     factors["score"] = cand.score * f
     return dataclasses.replace(cand, score=cand.score * f, factors=factors)
 
@@ -810,7 +1039,7 @@ def _search(
     sized = params.size_gate > 0 and hint is not None
     best_stage = _STAGE["too_small"]
     out: list[Candidate] = []
-    merged: list[tuple[tuple[int, int, int, int], float, float, float]] = []
+    merged: list[tuple[np.ndarray, float]] = []
     tracking = hint is not None and hint.predicted_px is not None
     if tracking and hint is not None and hint.predicted_px is not None and len(contours) > 1:
         # Nearest the prediction first; the first blob that passes is the answer.
@@ -839,6 +1068,8 @@ def _search(
                 piece = _cut_tails(mask, c, hint.expected_radius_px, window, image_wh, params, hint)
                 if piece is not None:
                     piece = _outline_gate(piece, params, hint)
+                if piece is not None and piece.score >= params.min_score:
+                    piece = _shading_gate(piece, image_bgr, params, hint)
                 ok = piece is not None and piece.score >= params.min_score
                 if ok and piece is not None and piece.area_px <= max_area:
                     out.append(piece)
@@ -862,6 +1093,9 @@ def _search(
         if cand is not None and cand.score >= params.min_score:
             cand = _outline_gate(cand, params, hint)
             factors = cand.factors or factors
+        if cand is not None and cand.score >= params.min_score:
+            cand = _shading_gate(cand, image_bgr, params, hint)
+            factors = cand.factors or factors
         if cand is None or cand.score < params.min_score:
             weakest = weakest_gate(factors)
             stage = "wrong_size" if weakest == "size" else "bad_shape"
@@ -869,49 +1103,61 @@ def _search(
             if rejects is not None:
                 rejects.append(factors)
             if radius and est_area > 0.7 * math.pi * radius * radius and params.merged_fit:
-                bx, by, bw, bh = cv2.boundingRect(c)
-                merged.append(((bx, by, bw, bh), radius, 0.0, 0.0))
+                merged.append((c, radius))
             continue
         if cand.area_px > max_area:
             best_stage = max(best_stage, _STAGE["too_big"])
             continue
         out.append(cand)
     if merged_out is not None:
-        merged_out += [
-            (bbox, radius, circ, sol, window, mask) for bbox, radius, circ, sol in merged
-        ]
+        merged_out += [(c, radius, window, mask) for c, radius in merged]
     elif not out:
         out = _recover_merged(
-            image_bgr, [(b, r, c, so, window, mask) for b, r, c, so in merged], params, tracking
+            image_bgr, [(c, r, window, mask) for c, r in merged], image_wh, params, hint
         )
     return out, MISS_REASONS[best_stage]
 
 
-Merged = tuple[
-    tuple[int, int, int, int], float, float, float, tuple[int, int, int, int], np.ndarray
-]
+# A blob that may hide a merged load: its contour, the expected radius, its window, mask.
+Merged = tuple[np.ndarray, float, tuple[int, int, int, int], np.ndarray]
 
 
 def _recover_merged(
-    image_bgr: np.ndarray, merged: list[Merged], params: DetectConfig, tracking: bool
+    image_bgr: np.ndarray,
+    merged: list[Merged],
+    image_wh: tuple[int, int],
+    params: DetectConfig,
+    hint: Hint | None,
 ) -> list[Candidate]:
     """Too big or not round: perhaps the load merged with a dark patch or shadow. Only
-    looked for when no blob in the frame passed (it costs more than the gates)."""
+    looked for when no blob in the frame passed (it costs more than the gates): the rim in
+    the blob's outline (:func:`_circle_by_outline`), else in the image's edges
+    (:func:`_circle_by_edges`, for a load whose blob has swallowed its rim)."""
     out: list[Candidate] = []
     limit = params.max_ellipse_residual_px or math.inf
-    for bbox, radius, circ, solidity, window, mask in merged:
-        found = _circle_by_edges(image_bgr, bbox, radius, window)
-        if found is None or found[1] > limit:
-            continue
-        (mu, mv), residual = found
-        if _filled_share(mask, (mu - window[0], mv - window[1]), 0.8 * radius) < 0.97:
-            continue  # the load is dark all over: its disc lies inside the blob
+    tracking = hint is not None and hint.predicted_px is not None
+    # The rim in the outline (half a circle) and a slit-tolerant edge rim only where the
+    # shading can tell a sphere from a flat patch's lobe.
+    judged = _shading_known(params, hint)
+    min_fill = _EDGE_MIN_FILL if judged else _EDGE_MIN_FILL_UNJUDGED
+    for contour, radius, window, mask in merged:
+        rim = _circle_by_outline(mask, contour, radius, window, image_wh) if judged else None
+        if rim is not None and rim[2] <= limit:
+            (mu, mv), _rad, residual, _arc = rim
+        else:
+            bx, by, bw, bh = cv2.boundingRect(contour)
+            found = _circle_by_edges(image_bgr, (bx, by, bw, bh), radius, window)
+            if found is None or found[1] > limit:
+                continue
+            (mu, mv), residual = found
+            if _filled_share(mask, (mu - window[0], mv - window[1]), 0.8 * radius) < min_fill:
+                continue  # the load is dark all over: its disc lies inside the blob
         score = 0.25 / (1.0 + min(residual, 10.0))  # below any isolated round blob
-        out.append(
-            Candidate(
-                (mu, mv), math.pi * radius * radius, circ, solidity, score, 1.0, residual, True
-            )
-        )
+        cand = Candidate((mu, mv), math.pi * radius * radius, 0.0, 0.0, score, 1.0, residual, True)
+        cand = _shading_gate(cand, image_bgr, params, hint, strict=True)
+        if (cand.factors or {}).get("shading", 1.0) < 0.5:
+            continue  # a flat patch's lobe, not a sphere
+        out.append(cand)
         if tracking:
             break
     return out
@@ -1009,8 +1255,7 @@ def _search_boxes(
         cands += found
         stage = max(stage, _STAGE[reason])
     if not cands:
-        tracking = hint is not None and hint.predicted_px is not None
-        cands = _recover_merged(image_bgr, merged, params, tracking)
+        cands = _recover_merged(image_bgr, merged, (width, height), params, hint)
     return cands, MISS_REASONS[stage]
 
 

@@ -218,6 +218,14 @@ def explain_miss(best_reject: dict[str, float], params: DetectConfig) -> str:
     if not key:
         return head + f" ({raw:.2f} of the outline on the fitted ellipse; needs >= 0.45)"
     limit = float(getattr(params, key))
+    need = best_reject.get("shading_need", limit) if gate == "shading" else limit
+    if need > limit + 1e-6:
+        # the shading a candidate needs is raised when its outline is off the sphere's
+        return head + (
+            f" (shading {raw:.3f} vs {need:.3f}: detect.min_shading {limit:g}, raised as the "
+            f"outline mismatch is {best_reject.get('outline_raw', math.nan):.2f}: "
+            f"{raw - need:+.3f})"
+        )
     margin = (raw - limit) * sign
     return (
         head

@@ -230,6 +230,37 @@ def random_patches(
     return tuple(out)
 
 
+def flat_ellipses(
+    rng: np.random.Generator,
+    centre_ne: tuple[float, float],
+    spread_m: float,
+    n: int,
+    load_equiv_m: float,
+) -> tuple[GroundPatch, ...]:
+    """``n`` flat dark ellipses on the ground of the load's apparent size (0.7-1.5x the
+    area of a disc ``load_equiv_m`` across) and nearly round (aspect 0.6-1): a stain, a lid,
+    a mat, as a physically based renderer draws a flat ellipsoid. Their outline in one
+    frame can be the load's; their flat shading is not a sphere's."""
+    disc = math.pi * (0.5 * load_equiv_m) ** 2
+    out = []
+    for _ in range(n):
+        dark = int(rng.integers(10, 55))
+        out.append(
+            patch_with_area(
+                "ellipse",
+                disc * float(rng.uniform(0.7, 1.5)),
+                float(rng.uniform(0.6, 1.0)),
+                ne_m=(
+                    centre_ne[0] + float(rng.uniform(-spread_m, spread_m)),
+                    centre_ne[1] + float(rng.uniform(-spread_m, spread_m)),
+                ),
+                angle_rad=float(rng.uniform(0, math.pi)),
+                bgr=(dark, dark, dark + int(rng.integers(0, 8))),
+            )
+        )
+    return tuple(out)
+
+
 def load_equivalent_ground_m(cfg: Config, height_m: float) -> float:
     """Diameter of a ground disc (``height_m`` below) that looks as big as the load hanging
     straight down (seen from the attachment point): apparent size goes as size / distance,

@@ -204,7 +204,7 @@ class DetectConfig:
         "0 disables",
     )
     min_shading: float = key(
-        0.005,
+        0.01,
         lo=0.0,
         hi=1.0,
         doc="soft gate on the load's shading while acquiring: the spread of V a lit sphere's "

@@ -178,13 +178,9 @@ def _variation(seed: int, index: int) -> tuple[Config, Scene]:
     return cfg, sc
 
 
-# Scenes of the accuracy bench's tuning seeds (7, 8; never the reported seed 2026) that
-# the detector of session 1 missed: a light cord half the load's radius wide at the rim on a
-# white load (8/161, 8/284), a dark cord widening to the image edge on a glossy black
-# load at the image corner (7/315). Session 1's tail cut (one opening, 0.6 R across) left
-# the cord on; the wider openings cut it off.
-@pytest.mark.parametrize("seed,index", [(8, 161), (8, 284), (7, 315)])
-def test_wide_cords_in_the_loads_colour_are_cut_off(seed: int, index: int) -> None:
+def _assert_found_within(seed: int, index: int, deg: float) -> None:
+    """Scene ``index`` of tuning seed ``seed`` (>= 70 % of the load in view): found, its
+    direction within ``deg`` of the truth."""
     cfg, sc = _variation(seed, index)
     image, truth = render(sc, cfg)
     assert truth["visible_fraction"] >= 0.7
@@ -195,7 +191,17 @@ def test_wide_cords_in_the_loads_colour_are_cut_off(seed: int, index: int) -> No
     err = math.degrees(
         math.acos(min(1.0, float(va @ vb / np.linalg.norm(va) / np.linalg.norm(vb))))
     )
-    assert err < 0.5
+    assert err < deg
+
+
+# Scenes of the accuracy bench's tuning seeds (7, 8; never the reported seed 2026) that
+# the detector of session 1 missed: a light cord half the load's radius wide at the rim on a
+# white load (8/161, 8/284), a dark cord widening to the image edge on a glossy black
+# load at the image corner (7/315). Session 1's tail cut (one opening, 0.6 R across) left
+# the cord on; the wider openings cut it off.
+@pytest.mark.parametrize("seed,index", [(8, 161), (8, 284), (7, 315)])
+def test_wide_cords_in_the_loads_colour_are_cut_off(seed: int, index: int) -> None:
+    _assert_found_within(seed, index, 0.5)
 
 
 def test_a_lumpy_patch_trimmed_round_by_a_wide_opening_is_no_load() -> None:
@@ -260,17 +266,7 @@ def test_a_flat_round_patch_of_the_loads_size_is_not_the_sphere() -> None:
 # outline; 8/732 and 9/670 by the edges with the slit and highlight allowed.
 @pytest.mark.parametrize("seed,index", [(7, 366), (8, 330), (8, 454), (8, 732), (9, 670)])
 def test_a_black_load_merged_with_a_dark_patch_is_found(seed: int, index: int) -> None:
-    cfg, sc = _variation(seed, index)
-    image, truth = render(sc, cfg)
-    assert truth["visible_fraction"] >= 0.7
-    msg = Tracker(cfg).process(Frame(image, 0, 0, attitude=sc.attitude, gimbal_rad=sc.gimbal_rad))
-    assert msg.valid, msg.reason
-    assert msg.load_ned_m is not None
-    va, vb = np.asarray(msg.load_ned_m), np.asarray(sc.load_ned_m)
-    err = math.degrees(
-        math.acos(min(1.0, float(va @ vb / np.linalg.norm(va) / np.linalg.norm(vb))))
-    )
-    assert err < 0.5
+    _assert_found_within(seed, index, 0.5)
 
 
 # Lumpy dark patches of the load's size (tuning seeds; the load out of view), whose outline

@@ -262,6 +262,22 @@ _EDGE_MIN_FILL = 0.7
 _EDGE_MIN_FILL_UNJUDGED = 0.97  # without the shading gate to check the rim (bare detect())
 
 
+def _filled_blob(
+    mask: np.ndarray, contour: np.ndarray, window: tuple[int, int, int, int], pad: int
+) -> tuple[np.ndarray, tuple[int, int]]:
+    """The contour's region with its holes filled, on a patch of ``mask`` (whose corner is
+    the ``window``'s) around its bounding box widened by ``pad``: (patch, its corner in mask
+    coordinates)."""
+    x0, y0 = window[0], window[1]
+    bx, by, bw, bh = cv2.boundingRect(contour)
+    px0, py0 = max(bx - x0 - pad, 0), max(by - y0 - pad, 0)
+    px1 = min(bx - x0 + bw + pad, mask.shape[1])
+    py1 = min(by - y0 + bh + pad, mask.shape[0])
+    blob = np.zeros((py1 - py0, px1 - px0), np.uint8)
+    cv2.drawContours(blob, [contour], 0, 255, cv2.FILLED, offset=(-x0 - px0, -y0 - py0))
+    return blob, (px0, py0)
+
+
 def _circle_by_outline(
     mask: np.ndarray,
     contour: np.ndarray,
@@ -280,13 +296,7 @@ def _circle_by_outline(
     if radius < 4:
         return None
     x0, y0 = window[0], window[1]
-    bx, by, bw, bh = cv2.boundingRect(contour)
-    pad = 3
-    px0, py0 = max(bx - x0 - pad, 0), max(by - y0 - pad, 0)
-    px1 = min(bx - x0 + bw + pad, mask.shape[1])
-    py1 = min(by - y0 + bh + pad, mask.shape[0])
-    blob = np.zeros((py1 - py0, px1 - px0), np.uint8)
-    cv2.drawContours(blob, [contour], 0, 255, cv2.FILLED, offset=(-x0 - px0, -y0 - py0))
+    blob, (px0, py0) = _filled_blob(mask, contour, window, 3)
     pts = contour.reshape(-1, 2) - (x0 + px0, y0 + py0)
     # the window's (or image's) own edge is no rim
     lo_x, lo_y = -px0, -py0
@@ -313,8 +323,8 @@ def _circle_by_outline(
         vy = np.round(p[:, 1] + k * radius * ny).astype(np.intp)
         inb = (vx >= 0) & (vy >= 0) & (vx < w) & (vy < h)
         np.add.at(votes, (vy[inb], vx[inb]), 1.0)
-    votes = cv2.GaussianBlur(votes, (0, 0), max(1.0, 0.06 * radius))
-    iy, ix = np.unravel_index(int(np.argmax(votes)), votes.shape)
+    peak = cv2.GaussianBlur(votes, (0, 0), max(1.0, 0.06 * radius))
+    iy, ix = np.unravel_index(int(np.argmax(peak)), peak.shape)
     cx, cy, rad = float(ix), float(iy), radius
     tol = max(1.5, 0.1 * radius)
     sel = np.zeros(len(p), bool)
@@ -922,15 +932,8 @@ def _cut_tails(
     to check, and most blobs of the load's size are not)."""
     wide = cv2.contourArea(contour) >= _TAIL_MIN_AREA * math.pi * radius * radius
     wide = wide and cv2.minEnclosingCircle(contour)[1] >= _TAIL_MIN_EXTENT * radius
-    x0, y0 = window[0], window[1]
-    bx, by, bw, bh = cv2.boundingRect(contour)
-    pad = 2
-    px0, py0 = max(bx - x0 - pad, 0), max(by - y0 - pad, 0)
-    px1 = min(bx - x0 + bw + pad, mask.shape[1])
-    py1 = min(by - y0 + bh + pad, mask.shape[0])
-    blob = np.zeros((py1 - py0, px1 - px0), np.uint8)
     # the blob with its holes filled (a highlight inside the load is the load)
-    cv2.drawContours(blob, [contour], 0, 255, cv2.FILLED, offset=(-x0 - px0, -y0 - py0))
+    blob, (px0, py0) = _filled_blob(mask, contour, window, 2)
     # Openings by a disc of radius rho through the exact distance transform, at a cost that
     # does not grow with rho: the erosion keeps the pixels farther than rho from the
     # background, the dilation the pixels within rho of those.

@@ -171,17 +171,22 @@ def test_coarse_boxes_cover_small_blobs_and_give_up_on_black() -> None:
     assert x <= 200 and x + w >= 207 and y <= 300 and y + h >= 307
 
 
-def _variation(seed: int, index: int) -> tuple[Config, Scene]:
+def _variation(seed: int, index: int, flat: bool = False) -> tuple[Config, Scene]:
+    """Scene ``index`` of the variation set's ``seed``; ``flat``: with the flat ellipses
+    (as the bench draws it, :func:`variation_scenes`)."""
+    if flat:
+        *_, (cfg, sc, _) = variation_scenes(seed, index + 1)
+        return cfg, sc
     rng = np.random.default_rng(seed)
     for i in range(index + 1):
         cfg, sc, _ = variation_scene(rng, i)
     return cfg, sc
 
 
-def _assert_found_within(seed: int, index: int, deg: float) -> None:
+def _assert_found_within(seed: int, index: int, deg: float, flat: bool = False) -> None:
     """Scene ``index`` of tuning seed ``seed`` (>= 70 % of the load in view): found, its
     direction within ``deg`` of the truth."""
-    cfg, sc = _variation(seed, index)
+    cfg, sc = _variation(seed, index, flat)
     image, truth = render(sc, cfg)
     assert truth["visible_fraction"] >= 0.7
     msg = Tracker(cfg).process(Frame(image, 0, 0, attitude=sc.attitude, gimbal_rad=sc.gimbal_rad))
@@ -297,3 +302,13 @@ def test_the_flat_ellipses_come_from_a_second_stream() -> None:
         assert all(p.shape == "ellipse" and p.aspect >= 0.6 for p in extra)
         added += len(extra)
     assert added > 0
+
+
+@pytest.mark.parametrize("seed,index", [(7, 778), (8, 273)])
+def test_a_patch_cut_by_the_image_edge_does_not_hide_the_load(seed: int, index: int) -> None:
+    """Tuning seeds 7 and 8 with the flat ellipses: a flat patch cut by the image's top
+    edge fits a centre just outside the image and passes, while the load, merged with a dark
+    patch, is found only by the merged rim search. The frame was a miss ("geometry: pixel
+    ... is outside the image"); a candidate centred in the image is now preferred, and the
+    merged search runs when there is none."""
+    _assert_found_within(seed, index, 0.5, flat=True)

@@ -1114,8 +1114,8 @@ def _search(
         out.append(cand)
     if merged_out is not None:
         merged_out += [(c, radius, window, mask) for c, radius in merged]
-    elif not out:
-        out = _recover_merged(
+    elif not any(_inside(c, image_wh) for c in out):
+        out = out + _recover_merged(
             image_bgr, [(c, r, window, mask) for c, r in merged], image_wh, params, hint
         )
     return out, MISS_REASONS[best_stage]
@@ -1166,9 +1166,20 @@ def _recover_merged(
     return out
 
 
-def _choose(cands: list[Candidate], hint: Hint | None) -> Candidate:
-    """The highest score (its distance factor already favours the prediction)."""
-    return max(cands, key=lambda c: c.score)
+def _inside(cand: Candidate, image_wh: tuple[int, int]) -> bool:
+    """Whether a candidate's centre is in the image (a blob cut by the image edge may fit a
+    centre outside it: the geometry cannot use that, and it says so)."""
+    u, v = cand.pixel
+    return 0.0 <= u <= image_wh[0] - 1 and 0.0 <= v <= image_wh[1] - 1
+
+
+def _choose(cands: list[Candidate], image_wh: tuple[int, int]) -> Candidate:
+    """The highest score (its distance factor already favours the prediction), among the
+    candidates centred in the image when there are any: a patch cut by the image edge whose
+    fitted centre is outside must not hide a load in view (the merged rim search runs
+    when no candidate is in the image)."""
+    pool = [c for c in cands if _inside(c, image_wh)] or cands
+    return max(pool, key=lambda c: c.score)
 
 
 def roi_window(
@@ -1257,8 +1268,8 @@ def _search_boxes(
         )
         cands += found
         stage = max(stage, _STAGE[reason])
-    if not cands:
-        cands = _recover_merged(image_bgr, merged, (width, height), params, hint)
+    if not any(_inside(c, (width, height)) for c in cands):
+        cands = cands + _recover_merged(image_bgr, merged, (width, height), params, hint)
     return cands, MISS_REASONS[stage]
 
 
@@ -1285,7 +1296,7 @@ def detect(
                 image_bgr, sub, params, hint, window, (width, height), rejects=rejects
             )
             if cands:
-                best = _choose(cands, hint)
+                best = _choose(cands, (width, height))
                 return DetectResult(
                     True, best.pixel, best.area_px, "ok", window, len(cands), confidence=best.score
                 )
@@ -1308,7 +1319,7 @@ def detect(
         return DetectResult(
             False, None, 0.0, reason, None, 0, fell_back, keep, best_reject=_best(rejects)
         )
-    best = _choose(cands, hint)
+    best = _choose(cands, (width, height))
     return DetectResult(
         True,
         best.pixel,

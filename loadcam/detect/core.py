@@ -127,6 +127,21 @@ def _bad_image_reason(image: object) -> str | None:
 _KERNELS: dict[int, np.ndarray] = {}
 
 
+_DISCS: dict[int, np.ndarray] = {}
+# Up to this radius an erosion with a disc kernel costs less than a distance transform (a
+# patch of the load's size: 38 vs 115 µs at rho 8; 148 vs 114 µs at rho 17).
+_KERNEL_MAX_RHO = 12
+
+
+def _disc(rho: int) -> np.ndarray:
+    """The pixels within ``rho`` (Euclidean, inclusive) of the centre, as a kernel."""
+    k = _DISCS.get(rho)
+    if k is None:
+        r = np.arange(-rho, rho + 1)
+        k = _DISCS[rho] = ((r[:, None] ** 2 + r[None, :] ** 2) <= rho * rho).astype(np.uint8)
+    return k
+
+
 def _kernel(size: int) -> np.ndarray:
     k = _KERNELS.get(size)
     if k is None:
@@ -657,6 +672,7 @@ def _score_blob(
     mx1 = min(math.ceil(cx + 0.5 * max(da, db)) - x0 + 2, mask.shape[1])
     my1 = min(math.ceil(cy + 0.5 * max(da, db)) - y0 + 2, mask.shape[0])
     fill, excess = 0.0, 1.0
+    filled = None  # the filled blob over the ellipse's box, when drawn
     if mx1 > mx0 and my1 > my0:
         ell = np.zeros((my1 - my0, mx1 - mx0), np.uint8)
         centre_fp = (round((cx - x0 - mx0) * 16), round((cy - y0 - my0) * 16))
@@ -726,9 +742,16 @@ def _score_blob(
     )
     centre = (cx, cy)
     if not cut and fill >= _CLEAN_FILL and solidity >= _CLEAN_FILL:
-        m = _blob_moments(contour, x, y, w, h)
+        bx, by = x - x0, y - y0  # the blob's box in the window
+        if filled is not None and mx0 <= bx and my0 <= by and bx + w <= mx1 and by + h <= my1:
+            # the whole blob is already drawn, filled, in the ellipse's box: its moments
+            m = cv2.moments(filled, binaryImage=True)
+            ox, oy = x0 + mx0, y0 + my0
+        else:
+            m = _blob_moments(contour, x, y, w, h)
+            ox, oy = x, y
         if m["m00"] > 0:
-            centre = (x + m["m10"] / m["m00"], y + m["m01"] / m["m00"])
+            centre = (ox + m["m10"] / m["m00"], oy + m["m01"] / m["m00"])
     if cut and not params.edge_fit:
         m = _blob_moments(contour, x, y, w, h)
         if m["m00"] > 0:
@@ -912,6 +935,33 @@ def _has_lobes(cand: Candidate | None) -> bool:
     return not (whole and f["fill_raw"] >= 0.97 and f["excess_raw"] <= 0.01)
 
 
+def disc_opening(
+    blob: np.ndarray, rho: int, inner: np.ndarray | None = None, by_kernel: bool = True
+) -> np.ndarray | None:
+    """The opening of the binary ``blob`` (uint8 0/255) by a disc of radius ``rho`` (the
+    pixels within rho of its centre, Euclidean), or None when the erosion leaves nothing.
+    The erosion keeps the pixels farther than rho from the background, the dilation the
+    pixels within rho of those: by erode/dilate with the disc as kernel, or through
+    ``inner``, the blob's exact distance transform (a cost that does not grow with rho; the
+    same pixels: tests/test_detect_opening.py)."""
+    if by_kernel:
+        disc = _disc(rho)
+        core = cv2.erode(blob, disc)
+        if not cv2.countNonZero(core):
+            return None
+        opened = cv2.dilate(core, disc)
+    else:
+        if inner is None:
+            inner = cv2.distanceTransform(blob, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+        if float(inner.max()) <= rho:
+            return None
+        core = np.where(inner > rho, 0, 255).astype(np.uint8)  # 0 on the eroded blob
+        opened = np.where(
+            cv2.distanceTransform(core, cv2.DIST_L2, cv2.DIST_MASK_PRECISE) <= rho, 255, 0
+        ).astype(np.uint8)
+    return cv2.bitwise_and(opened, blob)
+
+
 def _cut_tails(
     mask: np.ndarray,
     contour: np.ndarray,
@@ -934,20 +984,15 @@ def _cut_tails(
     wide = wide and cv2.minEnclosingCircle(contour)[1] >= _TAIL_MIN_EXTENT * radius
     # the blob with its holes filled (a highlight inside the load is the load)
     blob, (px0, py0) = _filled_blob(mask, contour, window, 2)
-    # Openings by a disc of radius rho through the exact distance transform, at a cost that
-    # does not grow with rho: the erosion keeps the pixels farther than rho from the
-    # background, the dilation the pixels within rho of those.
-    inner = cv2.distanceTransform(blob, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-    deepest = float(inner.max())
+    inner = None  # the blob's distance transform, for the wide openings
     for i, share in enumerate(_TAIL_OPENINGS if wide else _TAIL_OPENINGS[:1]):
         rho = max(2, round(share * radius))
-        if deepest <= rho:
+        by_kernel = rho <= _KERNEL_MAX_RHO
+        if not by_kernel and inner is None:
+            inner = cv2.distanceTransform(blob, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+        opened = disc_opening(blob, rho, inner, by_kernel)
+        if opened is None:
             break  # nothing survives this opening or a wider one
-        core = np.where(inner > rho, 0, 255).astype(np.uint8)  # 0 on the eroded blob
-        opened = np.where(
-            cv2.distanceTransform(core, cv2.DIST_L2, cv2.DIST_MASK_PRECISE) <= rho, 255, 0
-        ).astype(np.uint8)
-        opened &= blob
         reach = _TAIL_REACH if i else 0.0
         best = _tail_pieces(
             contour, blob, opened, reach, (px0, py0), radius, window, image_wh, params, hint

@@ -6,12 +6,15 @@ time per call of the baseline, full-frame :func:`detect` (all gates), ROI-tracki
 :func:`detect` (a prediction 3 px off the truth), :func:`load_from_pixel`, and the whole
 :meth:`Tracker.process` while tracking. The variants run round-robin on each frame so
 machine noise hits them alike. Targets: full-frame <= baseline (ratio <= 1), ROI >= 4x
-faster than the baseline.
+faster than the baseline. The figures are also given for clean frames (only the load to
+score) and cluttered ones (a blob in the load's colour of at least a quarter of its size
+besides the load: :func:`cluttered`), each against the baseline on the same frames.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import statistics
 import sys
 import time
@@ -22,7 +25,7 @@ import cv2
 import numpy as np
 
 from loadcam.config import Config
-from loadcam.detect import Hint, detect, detect_baseline
+from loadcam.detect import Hint, detect, detect_baseline, open_mask, threshold
 from loadcam.geometry import Rig, camera_from_config, expected_radius_px, load_from_pixel
 from loadcam.render import random_scene, render
 from loadcam.track.pipeline import Tracker
@@ -53,6 +56,41 @@ def _frames(cfg: Config, n: int, seed: int) -> list[tuple[np.ndarray, dict[str, 
     return out
 
 
+def cluttered(image: np.ndarray, params: Any, radius: float, pixel: tuple[float, float]) -> bool:
+    """True when the frame holds a blob in the load's colour, other than the load, that the
+    detector must score: at least a quarter of the load's expected area (the smallest blob
+    ``detect`` scores with the default ``size_gate``), e.g. a dark patch of the load's size."""
+    mask = open_mask(threshold(image, params), params)
+    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    floor = 0.25 * math.pi * radius * radius
+    for c in contours:
+        if cv2.contourArea(c) + 0.5 * len(c) + 1 < floor:
+            continue
+        if cv2.pointPolygonTest(c, (float(pixel[0]), float(pixel[1])), False) < 0:
+            return True
+    return False
+
+
+def _summary(times: dict[str, list[float]]) -> dict[str, Any]:
+    """Median, 90th percentile and mean per variant (µs) and the ratios to the baseline."""
+    med = {k: statistics.median(v) for k, v in times.items()}
+    base = med["baseline"]
+    return {
+        "calls_per_variant": len(times["baseline"]),
+        "median_us": {k: round(v, 1) for k, v in med.items()},
+        # the median hides the cluttered frames (dark distractors of the load's size cost
+        # the scoring and the tail cut): the 90th percentile and the mean too
+        "p90_us": {k: round(float(np.percentile(v, 90)), 1) for k, v in times.items()},
+        "mean_us": {k: round(statistics.fmean(v), 1) for k, v in times.items()},
+        "ratio_full_vs_baseline": round(med["detect_full"] / base, 3),
+        "ratio_full_hsv_vs_baseline_hsv": round(med["detect_full_hsv"] / med["baseline_hsv"], 3),
+        "ratio_mean_full_vs_baseline": round(
+            statistics.fmean(times["detect_full"]) / statistics.fmean(times["baseline"]), 3
+        ),
+        "speedup_roi_vs_baseline": round(base / med["detect_roi"], 2),
+    }
+
+
 def _time(fn: Callable[..., object], *args: Any) -> float:
     t0 = time.perf_counter_ns()
     fn(*args)
@@ -80,10 +118,12 @@ def bench_size(width: int, height: int, quick: bool) -> dict[str, Any]:
     # A V lower bound needs the HSV conversion (the default black thresholds do not).
     params_hsv = dataclasses.replace(params, hsv_lo=[0, 0, 1])
     found = {"baseline": 0, "detect_full": 0, "detect_roi": 0}
+    kinds: list[str] = []  # per call: "clean" or "cluttered" (see ``cluttered``)
     for image, truth, scene in frames:
         gimbal = scene.gimbal_rad
         radius = expected_radius_px(rig, scene.attitude, gimbal, scene.load_ned_m)
         u, v = truth["pixel"]
+        kind = "cluttered" if cluttered(image, params, radius, (u, v)) else "clean"
         full_hint = Hint(None, radius)
         roi_hint = Hint((u + 3.0, v - 3.0), radius)
         tracker = Tracker(cfg)
@@ -93,6 +133,7 @@ def bench_size(width: int, height: int, quick: bool) -> dict[str, Any]:
         found["detect_full"] += detect(image, params, full_hint).found
         found["detect_roi"] += detect(image, params, roi_hint).roi is not None
         for seq in range(1, reps + 1):
+            kinds.append(kind)
             times["baseline"].append(_time(detect_baseline, image, params))
             times["detect_full"].append(_time(detect, image, params, full_hint))
             times["detect_roi"].append(_time(detect, image, params, roi_hint))
@@ -101,23 +142,21 @@ def bench_size(width: int, height: int, quick: bool) -> dict[str, Any]:
             times["tracker"].append(_time(tracker.process, f))
             times["baseline_hsv"].append(_time(detect_baseline, image, params_hsv))
             times["detect_full_hsv"].append(_time(detect, image, params_hsv, full_hint))
-    med = {k: statistics.median(v) for k, v in times.items()}
-    base = med["baseline"]
-    return {
-        "frames": len(frames),
-        "calls_per_variant": len(times["baseline"]),
-        "median_us": {k: round(v, 1) for k, v in med.items()},
-        # the median hides the cluttered frames (dark distractors of the load's size cost
-        # the scoring and the tail cut): the 90th percentile and the mean too
-        "p90_us": {k: round(float(np.percentile(v, 90)), 1) for k, v in times.items()},
-        "mean_us": {k: round(statistics.fmean(v), 1) for k, v in times.items()},
-        "found": found,
-        "ratio_full_vs_baseline": round(med["detect_full"] / base, 3),
-        "ratio_full_hsv_vs_baseline_hsv": round(med["detect_full_hsv"] / med["baseline_hsv"], 3),
-        "speedup_roi_vs_baseline": round(base / med["detect_roi"], 2),
-        "ok_full": med["detect_full"] <= base and med["detect_full_hsv"] <= med["baseline_hsv"],
-        "ok_roi": base / med["detect_roi"] >= 4.0,
-    }
+    out: dict[str, Any] = {"frames": len(frames), "found": found}
+    out.update(_summary(times))
+    med = out["median_us"]
+    out["ok_full"] = (
+        med["detect_full"] <= med["baseline"] and med["detect_full_hsv"] <= med["baseline_hsv"]
+    )
+    out["ok_roi"] = out["speedup_roi_vs_baseline"] >= 4.0
+    # Clean frames (only the load to score) and cluttered ones (dark distractors of the
+    # load's size), each against the baseline timed on the same frames.
+    for kind in ("clean", "cluttered"):
+        sel = [i for i, k in enumerate(kinds) if k == kind]
+        out[kind] = {"frames": len(sel) // reps}
+        if sel:
+            out[kind].update(_summary({k: [v[i] for i in sel] for k, v in times.items()}))
+    return out
 
 
 def run(quick: bool = False) -> dict[str, Any]:
@@ -143,6 +182,19 @@ def run(quick: bool = False) -> dict[str, Any]:
                 f"{r['mean_us']['detect_full']:.0f} / {r['mean_us']['detect_roi']:.0f} µs",
                 flush=True,
             )
+            for kind in ("clean", "cluttered"):
+                k = r[kind]
+                if not k["frames"]:
+                    continue
+                km = k["median_us"]
+                print(
+                    f"vision: {width}x{height}: {kind} frames ({k['frames']}): median baseline "
+                    f"{km['baseline']:.0f} µs, full {km['detect_full']:.0f} µs "
+                    f"(x{k['ratio_full_vs_baseline']:.2f}; mean x{k['ratio_mean_full_vs_baseline']:.2f}), "
+                    f"ROI {km['detect_roi']:.0f} µs ({k['speedup_roi_vs_baseline']:.1f}x faster); "
+                    f"p90 full {k['p90_us']['detect_full']:.0f} / ROI {k['p90_us']['detect_roi']:.0f} µs",
+                    flush=True,
+                )
             out[f"{width}x{height}"] = r
         return out
     finally:

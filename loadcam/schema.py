@@ -60,8 +60,9 @@ class Load(Message, frozen=True, kw_only=True, omit_defaults=True):
     valid: bool
     pixel: Vec2 | None
     area_px: float  # 0 when no blob was measured
-    # 0..1: the detector's score of the chosen blob (size x shape x distance to the
-    # prediction, docs/vision.md); 0 on a miss; absent from older trackers
+    # 0..1: the probability that the detection is right (its load direction within 1 deg),
+    # calibrated from the detector's score of the chosen blob (docs/vision.md); 0 on a miss;
+    # absent from older trackers
     confidence: float | None = None
     load_ned_m: Vec3 | None
     swing_rad: Vec2 | None

@@ -129,9 +129,10 @@ def test_mostly_hidden_is_not_a_load_and_the_miss_says_why() -> None:
 
 
 def test_confidence_falls_with_the_damage() -> None:
-    clean = detect(scene(CENTRE), BLACK, Hint(None, R)).confidence
-    hurt = detect(scene(CENTRE, hidden=0.25, highlight=0.1), BLACK, Hint(None, R)).confidence
-    assert 0.0 < hurt < clean <= 1.0
+    clean = detect(scene(CENTRE), BLACK, Hint(None, R))
+    hurt = detect(scene(CENTRE, hidden=0.25, highlight=0.1), BLACK, Hint(None, R))
+    assert 0.0 < hurt.score < clean.score <= 1.0  # the raw score
+    assert 0.0 < hurt.confidence <= clean.confidence <= 1.0  # its monotone calibration
 
 
 def test_the_tracker_counts_misses_by_gate() -> None:

@@ -278,7 +278,8 @@ def variation_scene(
 # A detection is right when its load direction is within this of the truth (the load, not
 # a distractor: 1 deg is about a third of the load's radius at 1 m).
 RIGHT_DEG = 1.0
-CONFIDENCE_BINS = (0.3, 0.5, 0.7, 0.8, 0.9, 1.0)
+# the calibrated confidence is mostly above 0.9: finer bins there
+CONFIDENCE_BINS = (0.0, 0.5, 0.7, 0.8, 0.9, 0.95, 0.99, 1.0)
 
 
 def reliability(answers: list[tuple[float, bool]]) -> list[dict[str, Any]]:
@@ -307,6 +308,22 @@ def variation_scenes(seed: int, n: int) -> Iterator[tuple[Config, Scene, dict[st
     flat = np.random.default_rng([seed, 1])
     for i in range(n):
         yield variation_scene(rng, i, flat)
+
+
+def expected_calibration_error(answers: list[tuple[float, bool]], bins: int = 10) -> float | None:
+    """Sum over ``bins`` equal-width confidence bins of (share of the detections in it) x
+    |mean confidence - share right|; None without detections."""
+    if not answers:
+        return None
+    conf = np.array([c for c, _ in answers], float)
+    ok = np.array([r for _, r in answers], float)
+    idx = np.minimum((conf * bins).astype(int), bins - 1)
+    total = 0.0
+    for b in range(bins):
+        sel = idx == b
+        if sel.any():
+            total += float(sel.mean()) * abs(float(conf[sel].mean()) - float(ok[sel].mean()))
+    return total
 
 
 def variation_set(n: int, renderer: str, seed: int = 2026) -> dict[str, Any]:
@@ -351,6 +368,8 @@ def variation_set(n: int, renderer: str, seed: int = 2026) -> dict[str, Any]:
     out["confidence_max_false"] = round(max(conf_false), 3) if conf_false else None
     out["reliability"] = reliability(answers)
     out["seed"] = seed
+    ece = expected_calibration_error(answers)
+    out["confidence_ece"] = None if ece is None else round(ece, 4)
     return out
 
 
@@ -481,6 +500,7 @@ def renderers(n: int, seed: int = 2026) -> dict[str, Any]:
         ("worst variation recall", lambda r: r["worst_variation_recall"], "", ""),
         ("confidence median (true)", lambda r: r["confidence_median_true"], "", ""),
         ("confidence max (false)", lambda r: r["confidence_max_false"], "", ""),
+        ("confidence ECE (10 bins)", lambda r: r["confidence_ece"], "", ""),
     ]
     print(f"accuracy: variation set (seed {seed}), " + " | ".join(names), flush=True)
     for label, get, _, count in rows:

@@ -23,7 +23,7 @@ from loadcam.config import DetectConfig
 ADAPT_MARGIN_V = 25  # grey levels around the load's measured V range
 ADAPT_REACH_V = 40  # how far the window may move beyond the configured bounds
 ADAPT_RATE = 0.3  # weight of the newest frame in the average
-ADAPT_MIN_CONFIDENCE = 0.6  # only detections this sure teach the window
+ADAPT_MIN_CONFIDENCE = 0.6  # only detections with a raw score this high teach the window
 
 
 @dataclass(frozen=True)

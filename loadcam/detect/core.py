@@ -34,6 +34,7 @@ import cv2
 import numpy as np
 
 from loadcam.config import DetectConfig
+from loadcam.detect.confidence import calibrated
 
 # Reasons a frame gives no detection, in the order the gates run (a later gate is "closer"
 # to a detection: the result names the gate the best candidate failed).
@@ -109,9 +110,13 @@ class DetectResult:
     fallback: bool = False  # the ROI missed and the full-frame search answered
     mask: np.ndarray | None = None  # the opened mask (full frame), when asked for
     detail: str = ""  # the one-line explanation of a ``bad_image`` reason
-    confidence: float = 0.0  # the chosen candidate's score (0..1); 0 on a miss
+    # the probability that the answer is right (``confidence.calibrated`` of the chosen
+    # candidate's score); 0 on a miss
+    confidence: float = 0.0
     # On a miss: the factors of the best-scoring rejected blob (``explain`` reads them).
     best_reject: dict[str, float] | None = None
+    score: float = 0.0  # the chosen candidate's raw score (0..1); 0 on a miss
+    cut: bool = False  # the chosen candidate's outline touches the searched window's edge
 
 
 def _bad_image_reason(image: object) -> str | None:
@@ -1343,7 +1348,15 @@ def detect(
             if cands:
                 best = _choose(cands, (width, height))
                 return DetectResult(
-                    True, best.pixel, best.area_px, "ok", window, len(cands), confidence=best.score
+                    True,
+                    best.pixel,
+                    best.area_px,
+                    "ok",
+                    window,
+                    len(cands),
+                    confidence=calibrated(best.score, best.cut),
+                    score=best.score,
+                    cut=best.cut,
                 )
             if not hint.fallback:
                 return DetectResult(
@@ -1374,7 +1387,9 @@ def detect(
         len(cands),
         fell_back,
         keep,
-        confidence=best.score,
+        confidence=calibrated(best.score, best.cut),
+        score=best.score,
+        cut=best.cut,
     )
 
 

@@ -276,7 +276,7 @@ class Tracker:
                 params.adaptive
                 and result.found
                 and result.pixel is not None
-                and result.confidence >= ADAPT_MIN_CONFIDENCE
+                and result.score >= ADAPT_MIN_CONFIDENCE
                 and hint.expected_radius_px
             ):
                 self._v_window = learn(

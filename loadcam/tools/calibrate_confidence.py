@@ -6,7 +6,7 @@ how well it holds on other seeds.
     python -m loadcam.tools.calibrate_confidence --evaluate 2026 --renderer mujoco
 
 Fitting tracks every scene of the accuracy benchmark's variation set
-(:func:`loadcam.benchmarks.accuracy.variation_scene`) for each seed from scratch, on
+(:func:`loadcam.benchmarks.accuracy.variation_scenes`) for each seed from scratch, on
 loadcam's own renderer only, and pairs each valid detection's raw score with whether it is
 right (its load direction within ``RIGHT_DEG`` of the truth; a detection with the load out of
 view is wrong). Isotonic regression (pool adjacent violators) of right-or-wrong on the raw
@@ -34,7 +34,7 @@ from loadcam.benchmarks.accuracy import (
     cable_angle_deg,
     expected_calibration_error,
     reliability,
-    variation_scene,
+    variation_scenes,
 )
 from loadcam.config import Config
 from loadcam.detect import confidence
@@ -56,10 +56,8 @@ def answers(seed: int, n: int, renderer: str = "loadcam") -> list[Answer]:
         draw = render
     else:
         from loadcam.render.mjrender import render_mujoco as draw
-    rng = np.random.default_rng(seed)
     out: list[Answer] = []
-    for i in range(n):
-        cfg, scene, _ = variation_scene(rng, i)
+    for i, (cfg, scene, _) in enumerate(variation_scenes(seed, n)):
         image, truth = draw(scene, cfg)
         a = answer(cfg, scene, image, truth, i)
         if a is not None:

@@ -39,6 +39,7 @@ from loadcam.benchmarks.accuracy import (
 from loadcam.config import Config
 from loadcam.detect import confidence
 from loadcam.render import Scene, render
+from loadcam.render.mjrender import render_mujoco
 from loadcam.track.pipeline import Tracker
 from loadcam.types import Frame
 
@@ -52,10 +53,7 @@ Answer = tuple[float, bool, bool, float]  # (raw score, cut, right, calibrated c
 def answers(seed: int, n: int, renderer: str = "loadcam") -> list[Answer]:
     """Track ``n`` scenes of the variation set of ``seed`` from scratch; one answer per
     valid detection."""
-    if renderer == "loadcam":
-        draw = render
-    else:
-        from loadcam.render.mjrender import render_mujoco as draw
+    draw = render if renderer == "loadcam" else render_mujoco
     out: list[Answer] = []
     for i, (cfg, scene, _) in enumerate(variation_scenes(seed, n)):
         image, truth = draw(scene, cfg)

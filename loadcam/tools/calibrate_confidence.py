@@ -125,6 +125,12 @@ def report(label: str, data: list[Answer]) -> None:
     print(f"  expected calibration error (10 bins): {ece}; the raw score as a probability: {raw}")
     lows = sorted(c for _, _, r, c in data if not r)
     print(f"  confidences of the wrong detections: {[round(c, 3) for c in lows]}")
+    for edge in (0.9, 0.95, 0.99):
+        right_below = sum(c < edge for _, _, r, c in data if r)
+        print(
+            f"  below {edge}: {sum(c < edge for c in lows)} of {len(lows)} wrong, "
+            f"{right_below} of {len(data) - len(lows)} right"
+        )
 
 
 def _points(points: tuple[tuple[float, float], ...]) -> str:

@@ -8,7 +8,7 @@ time per call of the baseline, full-frame :func:`detect` (all gates), ROI-tracki
 machine noise hits them alike. Targets: full-frame <= baseline (ratio <= 1), ROI >= 4x
 faster than the baseline. The figures are also given for clean frames (only the load to
 score) and cluttered ones (a blob in the load's colour of at least a quarter of its size
-besides the load: :func:`cluttered`), each against the baseline on the same frames.
+besides the load, or merged with it: :func:`cluttered`), each against the baseline on the same frames.
 """
 
 from __future__ import annotations
@@ -59,14 +59,17 @@ def _frames(cfg: Config, n: int, seed: int) -> list[tuple[np.ndarray, dict[str, 
 def cluttered(image: np.ndarray, params: Any, radius: float, pixel: tuple[float, float]) -> bool:
     """True when the frame holds a blob in the load's colour, other than the load, that the
     detector must score: at least a quarter of the load's expected area (the smallest blob
-    ``detect`` scores with the default ``size_gate``), e.g. a dark patch of the load's size."""
+    ``detect`` scores with the default ``size_gate``), e.g. a dark patch of the load's size;
+    or when the load's own blob is merged with one (over 1.3 x the load's expected area)."""
     mask = open_mask(threshold(image, params), params)
     contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-    floor = 0.25 * math.pi * radius * radius
+    expected = math.pi * radius * radius
     for c in contours:
-        if cv2.contourArea(c) + 0.5 * len(c) + 1 < floor:
+        area = cv2.contourArea(c) + 0.5 * len(c) + 1
+        if area < 0.25 * expected:
             continue
-        if cv2.pointPolygonTest(c, (float(pixel[0]), float(pixel[1])), False) < 0:
+        inside = cv2.pointPolygonTest(c, (float(pixel[0]), float(pixel[1])), False) >= 0
+        if not inside or area > 1.3 * expected:
             return True
     return False
 

@@ -146,7 +146,7 @@ def test_a_port_held_by_another_firmware_is_named(tmp_path: Path, fdm_port: int)
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as other:
         other.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         other.bind(("0.0.0.0", fdm_port))
-        with pytest.raises(sitl.SitlError, match=f"UDP {fdm_port} is taken"):
+        with pytest.raises(sitl.SitlError, match=f"cannot bind UDP {fdm_port}"):
             sitl.configure_firmware(_standin(tmp_path), tmp_path, LINES, fdm_port=fdm_port)
 
 

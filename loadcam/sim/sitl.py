@@ -238,6 +238,22 @@ class LinkCounters:
     fdm_gaps_over_100ms: int = 0
 
 
+def bind_udp_port(port: int, what: str) -> socket.socket:
+    """A UDP socket bound to loopback ``port`` without SO_REUSEADDR, so it has one owner on
+    the host; SitlError naming the port when another process holds it (the SITL's ports are
+    fixed, so that is usually another SITL run)."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        sock.bind(("127.0.0.1", port))
+    except OSError as exc:
+        sock.close()
+        raise SitlError(
+            f"cannot bind UDP {port} for {what} ({exc.strerror}): another SITL run on this "
+            "host? (its ports are fixed; one at a time)"
+        ) from None
+    return sock
+
+
 class FdmLink:
     """The firmware's UDP links: motor outputs in on 9002 (this side binds it; one owner per
     host), FDM packets out to 9003. Counts packets, bad packets and gaps between FDM sends."""
@@ -250,15 +266,7 @@ class FdmLink:
         self.motors = (0.0, 0.0, 0.0, 0.0)
         self._last_fdm: float | None = None
         self._first_fdm = 0.0
-        self._rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # no SO_REUSEADDR: one owner
-        try:
-            self._rx.bind(("127.0.0.1", motor_port))
-        except OSError as exc:
-            self._rx.close()
-            raise SitlError(
-                f"cannot bind UDP {motor_port} for the firmware's motor outputs ({exc}): "
-                "another SITL run on this host?"
-            ) from None
+        self._rx = bind_udp_port(motor_port, "the firmware's motor outputs")
         self._rx.setblocking(False)
         self._tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
 
@@ -348,15 +356,7 @@ class _FdmGuard:
         self.port = port
         self.packets = 0
         self.senders: set[str] = set()
-        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        try:
-            self._sock.bind(("127.0.0.1", port))
-        except OSError as exc:
-            self._sock.close()
-            raise SitlError(
-                f"UDP {port} is taken ({exc.strerror}): another SITL runs on this host "
-                "(its ports are fixed; one at a time)"
-            ) from None
+        self._sock = bind_udp_port(port, "holding the firmware's FDM port while it is configured")
         self._sock.settimeout(0.05)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._drain, name="sitl-fdm-guard", daemon=True)

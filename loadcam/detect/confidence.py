@@ -60,9 +60,14 @@ def interpolate(table: tuple[tuple[float, float], ...], score: float) -> float:
     return y0 + (y1 - y0) * (score - x0) / (x1 - x0) if x1 > x0 else y1
 
 
+def through(table: tuple[tuple[float, float], ...], score: float) -> float:
+    """``score`` mapped through a fitted ``table``, clipped to 0..1; 0 for no score."""
+    if not score > 0.0:
+        return 0.0
+    return min(1.0, max(0.0, interpolate(table, score)))
+
+
 def calibrated(score: float, cut: bool = False) -> float:
     """The probability (0..1) that a detection with raw ``score`` is right; ``cut``: the
     candidate's outline touches the searched window's edge (the image's, or the ROI's)."""
-    if not score > 0.0:
-        return 0.0
-    return min(1.0, max(0.0, interpolate(CUT if cut else WHOLE, score)))
+    return through(CUT if cut else WHOLE, score)

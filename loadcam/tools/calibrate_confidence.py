@@ -197,12 +197,10 @@ def fit(data: list[Answer], seeds: list[int], scenes: int, write_tables: bool) -
     if write_tables:
         write(info, fits["whole"], fits["cut"])
     # the fitted map on the fitted scenes (in-sample)
-    refit = [(s, c, r, _apply(fits["cut"] if c else fits["whole"], s)) for s, c, r, _ in data]
+    refit = [
+        (s, c, r, confidence.through(fits["cut"] if c else fits["whole"], s)) for s, c, r, _ in data
+    ]
     report("fitted scenes (in-sample)", refit)
-
-
-def _apply(points: tuple[tuple[float, float], ...], score: float) -> float:
-    return min(1.0, max(0.0, confidence.interpolate(points, score))) if score > 0 else 0.0
 
 
 if __name__ == "__main__":

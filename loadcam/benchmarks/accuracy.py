@@ -278,6 +278,17 @@ def variation_scene(
 # A detection is right when its load direction is within this of the truth (the load, not
 # a distractor: 1 deg is about a third of the load's radius at 1 m).
 RIGHT_DEG = 1.0
+
+
+def detection_right(msg: Load, scene: Scene, truth: dict[str, Any]) -> bool:
+    """Whether a valid detection found the load: the load is in view and the detected load
+    direction is within ``RIGHT_DEG`` of the truth (the bench's reliability table and the
+    confidence's fit both count right and wrong by this)."""
+    return float(truth["visible_fraction"]) > 0 and (
+        cable_angle_deg(msg.load_ned_m, scene.load_ned_m) <= RIGHT_DEG
+    )
+
+
 # the calibrated confidence is mostly above 0.9: finer bins there
 CONFIDENCE_BINS = (0.0, 0.5, 0.7, 0.8, 0.9, 0.95, 0.99, 1.0)
 
@@ -351,8 +362,7 @@ def variation_set(n: int, renderer: str, seed: int = 2026) -> dict[str, Any]:
                 hit[1] += 1
         if msg.valid:
             (conf_ok if frac > 0 else conf_false).append(float(msg.confidence or 0.0))
-            right = frac > 0 and cable_angle_deg(msg.load_ned_m, scene.load_ned_m) <= RIGHT_DEG
-            answers.append((float(msg.confidence or 0.0), right))
+            answers.append((float(msg.confidence or 0.0), detection_right(msg, scene, truth)))
         if now_ns() - t_report > 2_000_000_000:
             t_report = now_ns()
             print(f"accuracy: {renderer}: {i + 1}/{n} scenes", file=sys.stderr, flush=True)

@@ -30,8 +30,7 @@ from typing import Any
 import numpy as np
 
 from loadcam.benchmarks.accuracy import (
-    RIGHT_DEG,
-    cable_angle_deg,
+    detection_right,
     expected_calibration_error,
     reliability,
     variation_scenes,
@@ -74,9 +73,7 @@ def answer(
     result = tracker.last_result
     if not msg.valid or result is None:
         return None
-    frac = float(truth["visible_fraction"])
-    right = frac > 0 and cable_angle_deg(msg.load_ned_m, scene.load_ned_m) <= RIGHT_DEG
-    return result.score, result.cut, right, result.confidence
+    return result.score, result.cut, detection_right(msg, scene, truth), result.confidence
 
 
 def isotonic(scores: Iterable[float], right: Iterable[bool]) -> list[tuple[float, float, int]]:

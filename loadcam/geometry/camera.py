@@ -117,6 +117,10 @@ def _det_jac(x: Any, y: Any, d: _Dist) -> Any:
     return j00 * j11 - j01 * j10
 
 
+# Cached per distortion (a frozen, hashable value): the search below costs ~37 ms, and a
+# camera is built for every Tracker (the accuracy benchmark builds one per scene, from a
+# handful of lenses). The result depends on the coefficients alone.
+@functools.lru_cache(maxsize=64)
 def _radial_limit_r2(d: _Dist, r_max: float = 10.0) -> float:
     """The largest r^2 (undistorted, normalised) up to which the distortion stays locally
     one-to-one: the Jacobian determinant of ``_distort`` is at least ``_DET_MIN`` on the

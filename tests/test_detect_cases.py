@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from loadcam.config import DetectConfig
-from loadcam.detect import Hint, detect, detect_baseline, threshold
+from loadcam.detect import Hint, detect, detect_baseline, half_mask, threshold
 
 W, H = 640, 480
 R = 28.0  # load radius, px (the default camera sees a 0.1 m load at ~1 m as ~27 px)
@@ -327,6 +327,27 @@ def test_mask_matches_the_plain_hsv_in_range(params: DetectConfig) -> None:
     in_h = (lo[0] <= h) & (h <= hi[0]) if lo[0] <= hi[0] else (h >= lo[0]) | (h <= hi[0])
     ref = in_h & (lo[1] <= s) & (s <= hi[1]) & (lo[2] <= v) & (v <= hi[2])
     assert np.array_equal(threshold(img, params) > 0, ref)
+
+
+@pytest.mark.parametrize(
+    ("height", "width"), [(480, 640), (720, 1280), (64, 64), (70, 66), (481, 640), (480, 641)]
+)
+@pytest.mark.parametrize(
+    "params", [DEFAULT, dataclasses.replace(DEFAULT, hsv_hi=[179, 255, 90]), RED]
+)
+def test_half_mask_is_the_mask_of_the_nearest_half_size_copy(
+    height: int, width: int, params: DetectConfig
+) -> None:
+    rng = np.random.default_rng(height * width)
+    img = rng.integers(0, 256, (height, width, 3), dtype=np.uint8)
+    img[rng.uniform(size=(height, width)) < 0.3] //= 4  # more pixels inside the range
+    small = cv2.resize(img, (width // 2, height // 2), interpolation=cv2.INTER_NEAREST)
+    assert np.array_equal(half_mask(img, params), threshold(small, params))
+    view = img[1:-1, 2:-2]  # not contiguous
+    small = cv2.resize(
+        view, (view.shape[1] // 2, view.shape[0] // 2), interpolation=cv2.INTER_NEAREST
+    )
+    assert np.array_equal(half_mask(view, params), threshold(small, params))
 
 
 def test_roi_search_gives_the_full_frame_answer() -> None:

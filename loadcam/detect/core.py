@@ -154,6 +154,15 @@ def _kernel(size: int) -> np.ndarray:
     return k
 
 
+def _value_bound(params: DetectConfig) -> int | None:
+    """The upper V bound when it is the whole HSV range (hue and saturation full, V from
+    0: the default black load), else None."""
+    lo, hi = params.hsv_lo, params.hsv_hi
+    if lo[0] == 0 and hi[0] >= 179 and lo[1] == 0 and hi[1] >= 255 and lo[2] == 0:
+        return hi[2]
+    return None
+
+
 def threshold(image_bgr: np.ndarray, params: DetectConfig) -> np.ndarray:
     """Steps 2-3: the binary mask (uint8 0/255) of pixels inside the HSV range.
 
@@ -161,8 +170,8 @@ def threshold(image_bgr: np.ndarray, params: DetectConfig) -> np.ndarray:
     the HSV conversion is skipped: V = max(B, G, R), so ``V <= hi`` is exactly ``B, G, R
     <= hi`` and ``inRange`` on the BGR image gives the same mask at a third of the cost."""
     lo, hi = params.hsv_lo, params.hsv_hi
-    if lo[0] == 0 and hi[0] >= 179 and lo[1] == 0 and hi[1] >= 255 and lo[2] == 0:
-        v = hi[2]
+    v = _value_bound(params)
+    if v is not None:
         return cv2.inRange(image_bgr, (0, 0, 0), (v, v, v))
     hsv = cv2.cvtColor(image_bgr, cv2.COLOR_BGR2HSV)
     if lo[0] <= hi[0]:
@@ -468,9 +477,20 @@ def _ellipse_residuals(q: np.ndarray, fit: Any) -> np.ndarray:
     t = math.radians(angle)
     ct, st = math.cos(t), math.sin(t)
     dx, dy = q[:, 0] - cx, q[:, 1] - cy
-    xr = (dx * ct + dy * st) * (2.0 / da)
-    yr = (dy * ct - dx * st) * (2.0 / db)
-    return np.asarray((np.sqrt(xr * xr + yr * yr) - 1.0) * (0.25 * (da + db)))
+    # ((dx ct + dy st) 2/da)^2 + ((dy ct - dx st) 2/db)^2, in place (the same arithmetic)
+    xr = dx * ct
+    xr += dy * st
+    xr *= 2.0 / da
+    yr = dy * ct
+    yr -= dx * st
+    yr *= 2.0 / db
+    xr *= xr
+    yr *= yr
+    xr += yr
+    r = np.sqrt(xr, out=xr)
+    r -= 1.0
+    r *= 0.25 * (da + db)
+    return r
 
 
 def _circle_fit(q: np.ndarray) -> tuple[float, float, float] | None:
@@ -480,7 +500,7 @@ def _circle_fit(q: np.ndarray) -> tuple[float, float, float] | None:
     n = len(q)
     if n < 3:
         return None
-    mx, my = float(q[:, 0].sum()) / n, float(q[:, 1].sum()) / n
+    mx, my = float(np.add.reduce(q[:, 0])) / n, float(np.add.reduce(q[:, 1])) / n
     u, v = q[:, 0] - mx, q[:, 1] - my
     uu, vv, uv = float(u @ u), float(v @ v), float(u @ v)
     r2 = u * u + v * v
@@ -530,6 +550,11 @@ def _ransac_circle(q: np.ndarray, tries: int = 24) -> tuple[float, float, float]
     return float(ux[k]), float(uy[k]), float(r[k])
 
 
+def _share(keep: np.ndarray) -> float:
+    """The share of True in a boolean array."""
+    return np.count_nonzero(keep) / len(keep)
+
+
 def _robust_ellipse(
     pts: np.ndarray, seed: np.ndarray, cut: bool = False
 ) -> tuple[tuple[float, float], tuple[float, float], float, float, np.ndarray] | None:
@@ -559,12 +584,12 @@ def _robust_ellipse(
                     rms = math.sqrt(float(r @ r) / len(r))
                     return (float(ex), float(ey)), (float(da), float(db)), float(angle), rms, keep
     fit = None if circle is None else _refine(q, circle, cut)
-    if fit is None or fit[4].mean() < 0.8:
+    if fit is None or _share(fit[4]) < 0.8:
         # Something joined the load (a patch, a leg) and moved the hull: start again from
         # the circle through three outline points that most of the outline lies on.
         start = _ransac_circle(q)
         other = None if start is None else _refine(q, start, cut)
-        if other is not None and (fit is None or other[4].mean() > fit[4].mean()):
+        if other is not None and (fit is None or _share(other[4]) > _share(fit[4])):
             fit = other
     return fit
 
@@ -577,7 +602,7 @@ def _ellipse_inliers(q: np.ndarray, fit: Any) -> tuple[np.ndarray, np.ndarray] |
         return None
     res = _ellipse_residuals(q, fit)
     keep = np.abs(res) < max(1.0, 0.06 * 0.25 * (da + db))
-    if int(keep.sum()) < 8:
+    if np.count_nonzero(keep) < 8:
         return None
     return res, keep
 
@@ -594,7 +619,7 @@ def _refine(
         cx, cy, rad = circle
         d = np.abs(np.hypot(q[:, 0] - cx, q[:, 1] - cy) - rad)
         keep = d < max(1.0, share * rad)
-        if int(keep.sum()) < 8:
+        if np.count_nonzero(keep) < 8:
             return None
         circle = _circle_fit(q[keep])
     if circle is None:
@@ -619,7 +644,7 @@ def _refine(
         angle = 0.0
         res = np.hypot(q[:, 0] - cx, q[:, 1] - cy) - rad
         keep = np.abs(res) < max(1.0, 0.12 * rad)
-        if int(keep.sum()) < 8:
+        if np.count_nonzero(keep) < 8:
             return None
     r = res[keep]
     rms = math.sqrt(float(r @ r) / len(r))
@@ -653,8 +678,8 @@ def _score_blob(
         xs, ys = pts[:, 0], pts[:, 1]
         pts = pts[(xs > lo_x) & (ys > lo_y) & (xs < hi_x) & (ys < hi_y)]
     factors: dict[str, float] = {"area_px": est_area}
-    hull_idx = cv2.convexHull(contour, returnPoints=False).reshape(-1)
-    seed = contour.reshape(-1, 2)[hull_idx]
+    hull = cv2.convexHull(contour)
+    seed = hull.reshape(-1, 2)
     if cut:
         sx, sy = seed[:, 0], seed[:, 1]
         seed = seed[(sx > lo_x) & (sy > lo_y) & (sx < hi_x) & (sy < hi_y)]
@@ -663,8 +688,9 @@ def _score_blob(
         factors["shape"] = 0.0
         return None, factors
     (cx, cy), (da, db), angle, residual, keep = fit
-    inliers = np.count_nonzero(keep) / len(keep)
-    ang = np.arctan2(pts[keep, 1] - cy, pts[keep, 0] - cx)
+    inliers = _share(keep)
+    on = pts[keep]
+    ang = np.arctan2(on[:, 1] - cy, on[:, 0] - cx)
     sectors = ((ang + math.pi) * (32 / (2 * math.pi))).astype(np.intp) % 32
     arc = np.count_nonzero(np.bincount(sectors, minlength=32)) / 32.0
     axis = min(da, db) / max(da, db)
@@ -690,10 +716,9 @@ def _score_blob(
             fill = inside / n_ell
             # the blob's pixels (holes filled) outside the ellipse: lobes of a patch (a
             # slit, a notch or a chord only remove pixels; a tail is cut off and rescored)
-            filled = np.zeros_like(ell)
+            filled = np.zeros(ell.shape, np.uint8)
             cv2.drawContours(filled, [contour], 0, 255, cv2.FILLED, offset=(-x0 - mx0, -y0 - my0))
             excess = max(0.0, est_area - cv2.countNonZero(cv2.bitwise_and(filled, ell))) / n_ell
-    hull = contour[hull_idx]
     hull_area = cv2.contourArea(hull)
     hull_perim = cv2.arcLength(hull, True)
     circ = min(1.0, 4.0 * math.pi * hull_area / hull_perim**2) if hull_perim > 0 else 0.0
@@ -764,6 +789,32 @@ def _score_blob(
     area = pm["m00"] + 0.5 * len(contour)
     cand = Candidate(centre, area, circ, solidity, score, axis, residual, cut, factors)
     return cand, factors
+
+
+# A drawn ellipse's pixels lie within this of the true ellipse (its polygon is inscribed;
+# the filled edges add at most a pixel): the margin of ``_unscorable_area``.
+_RASTER_MARGIN_PX = 2.0
+
+
+def _unscorable_area(radius: float, params: DetectConfig) -> float:
+    """The blob area (px) above which :func:`_score_blob` cannot reach ``min_score``,
+    whatever ellipse it fits: the size factor caps the ellipse at R x the expected area
+    and the axis factor its axis ratio at >= A, so it covers at most n pixels (with
+    ``_RASTER_MARGIN_PX``); the excess factor caps the blob's pixels outside it at E x n.
+    A blob larger than (1 + E) n has its score below min_score (the score is a product of
+    factors <= 1). Infinite when the gates give no such bound."""
+    if not 0.0 < params.min_score < 1.0 or params.size_gate <= 0:
+        return math.inf
+    logit = math.log(params.min_score / (1.0 - params.min_score))
+    ratio = params.size_gate * math.exp(-_W_SIZE * logit)  # R: ab <= R r^2 (semi-axes)
+    axis = params.min_axis_ratio + _W_SHAPE * logit  # A: b >= A a
+    excess = _MAX_EXCESS - _W_EXCESS * logit  # E
+    if axis <= 0.0 or excess < 0.0:
+        return math.inf
+    ab = ratio * radius * radius
+    a_plus_b = math.sqrt(ab) * (1.0 / math.sqrt(axis) + math.sqrt(axis))  # largest at b = A a
+    m = _RASTER_MARGIN_PX
+    return (1.0 + excess) * math.pi * (ab + m * a_plus_b + m * m)
 
 
 # On the tuning seeds 7-9 (1500 scenes) the true detections' mismatch had median 0.008 and
@@ -1035,6 +1086,7 @@ def _tail_pieces(
     )
     best = None
     expected = math.pi * radius * radius
+    unscorable = _unscorable_area(radius, params)
     # The piece's own window: the patch, whose sides are the window's where the blob met it.
     sub = (x0 + px0, y0 + py0, blob.shape[1], blob.shape[0])
     for piece in pieces:
@@ -1042,6 +1094,8 @@ def _tail_pieces(
         est = pm["m00"] + len(piece) / 2 + 1
         if not expected / (2.0 * params.size_gate) <= est <= 2.0 * params.size_gate * expected:
             continue
+        if est > unscorable:
+            continue  # cannot pass (_unscorable_area)
         # Fit the rim on the blob's own outline where it bounds this piece: the opening's
         # new edge, where the tail was cut off, is not the load's.
         inside = np.zeros_like(opened)
@@ -1254,6 +1308,29 @@ def roi_window(
     return x0, y0, x1 - x0, y1 - y0
 
 
+_FIRST_OF_3 = np.ones((1, 3), np.uint8)  # with anchor (0, 0): a byte and the next two
+
+
+def half_mask(image_bgr: np.ndarray, params: DetectConfig) -> np.ndarray:
+    """The HSV mask of the half-size copy that ``cv2.resize`` with ``INTER_NEAREST`` makes
+    (pixel (2x, 2y) of an even-sized image at (x, y)). With a V bound alone
+    (:func:`_value_bound`) and even sides it is made without the copy, which costs more
+    than the mask (a 3-channel resize and a 3-channel ``inRange``): ``inRange`` on the
+    bytes of every second row as one channel (fast), an erosion by three bytes that ANDs
+    each pixel's B, G and R, then every sixth byte (each even pixel's B) by a 1-channel
+    nearest resize. The same mask (tests/test_detect_cases.py); 640x480: ~120 against
+    ~155 µs."""
+    height, width = image_bgr.shape[:2]
+    v = _value_bound(params)
+    if v is None or width % 2 or height % 2:
+        small = cv2.resize(image_bgr, (width // 2, height // 2), interpolation=cv2.INTER_NEAREST)
+        return threshold(small, params)
+    rows = image_bgr[::2].reshape(height // 2, 3 * width)
+    per_byte = cv2.inRange(rows, 0, v)
+    per_pixel = cv2.erode(per_byte, _FIRST_OF_3, anchor=(0, 0))
+    return cv2.resize(per_pixel, (width // 2, height // 2), interpolation=cv2.INTER_NEAREST)
+
+
 def coarse_boxes(
     image_bgr: np.ndarray, params: DetectConfig
 ) -> list[tuple[int, int, int, int]] | None:
@@ -1263,9 +1340,8 @@ def coarse_boxes(
     height, width = image_bgr.shape[:2]
     if width < 64 or height < 64:
         return None
-    small = cv2.resize(image_bgr, (width // 2, height // 2), interpolation=cv2.INTER_NEAREST)
     contours, _ = cv2.findContours(
-        threshold(small, params), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE
+        half_mask(image_bgr, params), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE
     )
     # A blob that survives the full-size opening is at least kernel_px wide; half-size
     # sampling keeps a quarter of its pixels and shifts its edges by at most 2 px.

@@ -5,10 +5,12 @@ For 640x480 and 1280x720 rendered frames (random scenes, noise on, load in view)
 time per call of the baseline, full-frame :func:`detect` (all gates), ROI-tracking
 :func:`detect` (a prediction 3 px off the truth), :func:`load_from_pixel`, and the whole
 :meth:`Tracker.process` while tracking. The variants run round-robin on each frame so
-machine noise hits them alike. Targets: full-frame <= baseline (ratio <= 1), ROI >= 4x
-faster than the baseline. The figures are also given for clean frames (only the load to
-score) and cluttered ones (a blob in the load's colour of at least a quarter of its size
-besides the load, or merged with it: :func:`cluttered`), each against the baseline on the same frames.
+machine noise hits them alike. Targets (issue 10): full-frame <= baseline (ratio <= 1, with
+the default V-only thresholds and with an HSV range), ROI tracking <= 200 µs median at
+640x480 (``ROI_TARGET_US``; at other sizes the ROI's speedup over the baseline is given).
+The figures are also given for clean frames (only the load to score) and cluttered ones (a
+blob in the load's colour of at least a quarter of its size besides the load, or merged
+with it: :func:`cluttered`), each against the baseline on the same frames.
 """
 
 from __future__ import annotations
@@ -32,6 +34,8 @@ from loadcam.track.pipeline import Tracker
 from loadcam.types import Frame
 
 SIZES = ((640, 480), (1280, 720))
+# Issue 10's ROI target, at 640x480 on one core: the median ROI-tracking detect() call.
+ROI_TARGET_US = {(640, 480): 200.0}
 
 
 def config_for(width: int, height: int) -> Config:
@@ -151,7 +155,9 @@ def bench_size(width: int, height: int, quick: bool) -> dict[str, Any]:
     out["ok_full"] = (
         med["detect_full"] <= med["baseline"] and med["detect_full_hsv"] <= med["baseline_hsv"]
     )
-    out["ok_roi"] = out["speedup_roi_vs_baseline"] >= 4.0
+    target = ROI_TARGET_US.get((width, height))
+    out["roi_target_us"] = target
+    out["ok_roi"] = None if target is None else med["detect_roi"] <= target
     # Clean frames (only the load to score) and cluttered ones (dark distractors of the
     # load's size), each against the baseline timed on the same frames.
     for kind in ("clean", "cluttered"):
@@ -173,10 +179,17 @@ def run(quick: bool = False) -> dict[str, Any]:
             )
             r = bench_size(width, height, quick)
             m = r["median_us"]
+            roi_target = (
+                f"target <= {r['roi_target_us']:.0f} µs: {'met' if r['ok_roi'] else 'not met'}; "
+                if r["roi_target_us"] is not None
+                else ""
+            )
             print(
                 f"vision: {width}x{height}: baseline {m['baseline']:.0f} µs, full {m['detect_full']:.0f} µs "
-                f"(x{r['ratio_full_vs_baseline']:.2f} of baseline, target <= 1), ROI {m['detect_roi']:.0f} µs "
-                f"({r['speedup_roi_vs_baseline']:.1f}x faster, target >= 4), geometry {m['geometry']:.1f} µs, "
+                f"(x{r['ratio_full_vs_baseline']:.2f} of baseline; target <= 1 here and with an HSV "
+                f"range: {'met' if r['ok_full'] else 'not met'}), ROI {m['detect_roi']:.0f} µs "
+                f"({roi_target}{r['speedup_roi_vs_baseline']:.1f}x faster than the baseline), "
+                f"geometry {m['geometry']:.1f} µs, "
                 f"tracker {m['tracker']:.0f} µs per frame; with an HSV range: baseline "
                 f"{m['baseline_hsv']:.0f} µs, full {m['detect_full_hsv']:.0f} µs "
                 f"(x{r['ratio_full_hsv_vs_baseline_hsv']:.2f}); p90 baseline "

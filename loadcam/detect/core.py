@@ -1318,8 +1318,8 @@ def half_mask(image_bgr: np.ndarray, params: DetectConfig) -> np.ndarray:
     than the mask (a 3-channel resize and a 3-channel ``inRange``): ``inRange`` on the
     bytes of every second row as one channel (fast), an erosion by three bytes that ANDs
     each pixel's B, G and R, then every sixth byte (each even pixel's B) by a 1-channel
-    nearest resize. The same mask (tests/test_detect_cases.py); 640x480: ~120 against
-    ~155 µs."""
+    nearest resize. The same mask (tests/test_detect_cases.py); 640x480, between baseline
+    calls as in ``bench vision``: ~135 against ~195 µs."""
     height, width = image_bgr.shape[:2]
     v = _value_bound(params)
     if v is None or width % 2 or height % 2:
@@ -1327,8 +1327,9 @@ def half_mask(image_bgr: np.ndarray, params: DetectConfig) -> np.ndarray:
         return threshold(small, params)
     rows = image_bgr[::2].reshape(height // 2, 3 * width)
     per_byte = cv2.inRange(rows, 0, v)
-    per_pixel = cv2.erode(per_byte, _FIRST_OF_3, anchor=(0, 0))
-    return cv2.resize(per_pixel, (width // 2, height // 2), interpolation=cv2.INTER_NEAREST)
+    # in place: a second buffer of this size costs its page faults (more than the erosion)
+    cv2.erode(per_byte, _FIRST_OF_3, dst=per_byte, anchor=(0, 0))
+    return cv2.resize(per_byte, (width // 2, height // 2), interpolation=cv2.INTER_NEAREST)
 
 
 def coarse_boxes(

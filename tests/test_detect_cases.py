@@ -415,3 +415,32 @@ def test_the_new_gates_are_what_decides() -> None:
     assert detect(merged, DEFAULT, HINT).found  # the rim search finds it
     lumpy = cv2.fillPoly(ground(21), [_star(300, 240)], DARK)
     assert detect(lumpy, dataclasses.replace(DEFAULT, max_ellipse_residual_px=0), HINT).found
+
+
+def test_whole_arc_is_known_only_when_every_sector_holds_a_point() -> None:
+    """``_whole_arc`` (arc = 1 without the angles) never claims a sector that the counted
+    angles (``_arc_share``) leave empty, and it does apply to plain discs and ellipses."""
+    from loadcam.detect.core import _arc_share, _robust_ellipse, _whole_arc
+
+    rng = np.random.default_rng(10)
+    claimed = 0
+    for _ in range(300):
+        img = np.zeros((200, 200), np.uint8)
+        a, b = rng.uniform(3, 60), rng.uniform(3, 60)
+        cv2.ellipse(img, (100, 100), (int(a), int(b)), rng.uniform(0, 180), 0, 360, 255, -1)
+        if rng.uniform() < 0.3:  # a notch: some points off the ellipse
+            cv2.circle(img, (100 + int(a), 100), max(2, int(0.3 * a)), 0, -1)
+        contours, _ = cv2.findContours(img, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        if not contours:
+            continue
+        c = max(contours, key=len)
+        pts = c.reshape(-1, 2)
+        hull = cv2.convexHull(c).reshape(-1, 2)
+        fit = _robust_ellipse(pts, hull)
+        if fit is None or not fit[4].all():
+            continue
+        (cx, cy), (da, db), _, _, keep = fit
+        if _whole_arc(c, (cx, cy), da, db):
+            claimed += 1
+            assert _arc_share(pts[keep], (cx, cy)) == 1.0
+    assert claimed > 50

@@ -550,6 +550,42 @@ def _ransac_circle(q: np.ndarray, tries: int = 24) -> tuple[float, float, float]
     return float(ux[k]), float(uy[k]), float(r[k])
 
 
+def _inlier_tol(da: float, db: float) -> float:
+    """How far (px) an outline point may be from a fitted ellipse (axes da, db) and count
+    as on it: 6 % of its mean radius, at least 1 px."""
+    return max(1.0, 0.06 * 0.25 * (da + db))
+
+
+# The sectors around a fitted centre whose share the arc measure counts (``_score_blob``).
+_ARC_SECTORS = 32
+
+
+def _arc_share(pts: np.ndarray, centre: tuple[float, float]) -> float:
+    """The share of the ``_ARC_SECTORS`` sectors around ``centre`` that hold a point."""
+    ang = np.arctan2(pts[:, 1] - centre[1], pts[:, 0] - centre[0])
+    sectors = ((ang + math.pi) * (_ARC_SECTORS / (2 * math.pi))).astype(np.intp) % _ARC_SECTORS
+    return np.count_nonzero(np.bincount(sectors, minlength=_ARC_SECTORS)) / _ARC_SECTORS
+
+
+def _whole_arc(contour: np.ndarray, centre: tuple[float, float], da: float, db: float) -> bool:
+    """True when every sector of :func:`_arc_share` holds a point of ``contour`` (a blob's
+    closed 8-connected outline) whose points are all inliers of the uncut ellipse fit
+    (centre, axes da, db), known without their angles: an inlier lies at least d = (1 -
+    tol / mean radius) x min(da, db) / 2 from the centre (``_inlier_tol``), so consecutive
+    points (<= sqrt 2 px apart) are at most g = 2 asin(sqrt 2 / 2d) apart in angle; when
+    the centre is inside the outline it winds around it, and with g below 0.8 of a sector
+    some point lies within g / 2 of each sector's middle. False when that cannot be told
+    (then the angles are counted)."""
+    mean = 0.25 * (da + db)
+    d_min = (1.0 - _inlier_tol(da, db) / mean) * 0.5 * min(da, db)
+    if d_min <= 1.0:
+        return False
+    gap = 2.0 * math.asin(min(1.0, math.sqrt(2.0) / (2.0 * d_min)))
+    if gap >= 0.8 * 2.0 * math.pi / _ARC_SECTORS:
+        return False
+    return cv2.pointPolygonTest(contour, (float(centre[0]), float(centre[1])), False) > 0
+
+
 def _share(keep: np.ndarray) -> float:
     """The share of True in a boolean array."""
     return np.count_nonzero(keep) / len(keep)
@@ -578,7 +614,7 @@ def _robust_ellipse(
             (ex, ey), (da, db), angle = e
             if da > 1.0 and db > 1.0 and math.isfinite(ex) and math.isfinite(ey):
                 res = _ellipse_residuals(q, e)
-                keep = np.abs(res) < max(1.0, 0.06 * 0.25 * (da + db))
+                keep = np.abs(res) < _inlier_tol(da, db)
                 if np.count_nonzero(keep) >= 0.95 * len(keep):
                     r = res[keep]
                     rms = math.sqrt(float(r @ r) / len(r))
@@ -601,7 +637,7 @@ def _ellipse_inliers(q: np.ndarray, fit: Any) -> tuple[np.ndarray, np.ndarray] |
     if not (da > 1.0 and db > 1.0 and math.isfinite(cx) and math.isfinite(cy)):
         return None
     res = _ellipse_residuals(q, fit)
-    keep = np.abs(res) < max(1.0, 0.06 * 0.25 * (da + db))
+    keep = np.abs(res) < _inlier_tol(da, db)
     if np.count_nonzero(keep) < 8:
         return None
     return res, keep
@@ -689,10 +725,10 @@ def _score_blob(
         return None, factors
     (cx, cy), (da, db), angle, residual, keep = fit
     inliers = _share(keep)
-    on = pts[keep]
-    ang = np.arctan2(on[:, 1] - cy, on[:, 0] - cx)
-    sectors = ((ang + math.pi) * (32 / (2 * math.pi))).astype(np.intp) % 32
-    arc = np.count_nonzero(np.bincount(sectors, minlength=32)) / 32.0
+    whole = inliers == 1.0 and not cut and fit_pts is None
+    arc = (
+        1.0 if whole and _whole_arc(contour, (cx, cy), da, db) else _arc_share(pts[keep], (cx, cy))
+    )
     axis = min(da, db) / max(da, db)
     ell_area = 0.25 * math.pi * da * db
     # Fill: the share of the fitted ellipse (inside the window) that the blob covers.

@@ -533,16 +533,21 @@ def _ransac_circle(q: np.ndarray, tries: int = 24) -> tuple[float, float, float]
     a, b, c = q[i], q[(i + n // 3) % n], q[(i + 2 * n // 3) % n]
     # circumcentres of the triangles (a, b, c)
     ax, ay, bx, by, cx, cy = a[:, 0], a[:, 1], b[:, 0], b[:, 1], c[:, 0], c[:, 1]
-    d = 2.0 * (ax * (by - cy) + bx * (cy - ay) + cx * (ay - by))
+    bc, ca, ab = by - cy, cy - ay, ay - by
+    d = 2.0 * (ax * bc + bx * ca + cx * ab)
     ok = np.abs(d) > 1e-6
     if not ok.any():
         return None
     d = np.where(ok, d, 1.0)
     a2, b2, c2 = ax * ax + ay * ay, bx * bx + by * by, cx * cx + cy * cy
-    ux = (a2 * (by - cy) + b2 * (cy - ay) + c2 * (ay - by)) / d
+    ux = (a2 * bc + b2 * ca + c2 * ab) / d
     uy = (a2 * (cx - bx) + b2 * (ax - cx) + c2 * (bx - ax)) / d
     r = np.hypot(ax - ux, ay - uy)
-    dist = np.abs(np.hypot(q[:, None, 0] - ux[None], q[:, None, 1] - uy[None]) - r[None])
+    # |distance of every point from every centre - its radius|, in place (points x tries)
+    dist = q[:, None, 0] - ux[None]
+    np.hypot(dist, q[:, None, 1] - uy[None], out=dist)
+    dist -= r[None]
+    np.abs(dist, out=dist)
     votes = np.where(ok, (dist < np.maximum(1.0, 0.08 * r)[None]).sum(axis=0), -1)
     k = int(np.argmax(votes))
     if votes[k] < 8:
@@ -648,19 +653,19 @@ def _refine(
 ) -> tuple[tuple[float, float], tuple[float, float], float, float, np.ndarray] | None:
     """From a first circle: the outline's points near it, a circle through them, then an
     ellipse through the points near that (a circle for a short arc at the image edge)."""
-    keep = np.ones(len(q), bool)
+    near = q
     for share in (0.25, 0.12):
         if circle is None:
             return None
         cx, cy, rad = circle
         d = np.abs(np.hypot(q[:, 0] - cx, q[:, 1] - cy) - rad)
-        keep = d < max(1.0, share * rad)
-        if np.count_nonzero(keep) < 8:
+        near = q[d < max(1.0, share * rad)]
+        if len(near) < 8:
             return None
-        circle = _circle_fit(q[keep])
+        circle = _circle_fit(near)
     if circle is None:
         return None
-    fit = cv2.fitEllipseDirect(q[keep].astype(np.float32))
+    fit = cv2.fitEllipseDirect(near.astype(np.float32))
     inliers = _ellipse_inliers(q, fit)
     if inliers is None:
         return None

@@ -228,6 +228,14 @@ class DetectConfig:
         doc="re-centre the V window on the load's own pixels of confident detections "
         "(auto-exposure, clouds; docs/vision.md); off until the benchmark shows it helps",
     )
+    v_floor_contrast: float = key(
+        1.6,
+        lo=0.0,
+        hi=20.0,
+        doc="a light load's V floor (hsv_lo V > 0) follows the exposure down: it is lowered "
+        "to this x the frame's median V when that is lower (auto-exposure, a cloud darken "
+        "the ground and the load alike); never raised; 0 disables",
+    )
     min_score: float = key(
         0.3,
         lo=0.0,

@@ -35,6 +35,7 @@ import numpy as np
 
 from loadcam.config import DetectConfig
 from loadcam.detect.confidence import calibrated
+from loadcam.detect.exposure import exposure_floor
 
 # Reasons a frame gives no detection, in the order the gates run (a later gate is "closer"
 # to a detection: the result names the gate the best candidate failed).
@@ -1452,6 +1453,7 @@ def detect(
     bad = _bad_image_reason(image_bgr)
     if bad is not None:
         return DetectResult(False, None, 0.0, "bad_image", detail=bad)
+    params = exposure_floor(image_bgr, params)
     height, width = image_bgr.shape[:2]
     roi_reason = None
     rejects: list[dict[str, float]] = []

@@ -1,0 +1,88 @@
+"""The V floor of a light load follows the frame's exposure (``detect.v_floor_contrast``,
+:mod:`loadcam.detect.exposure`): a white load over a dark ground found at exposure 0.6,
+where the configured floor (V >= 120) loses its shaded side; bright frames keep the
+configured bounds; a dark load's thresholds are never touched."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from loadcam.benchmarks.accuracy import colour_thresholds, variation_scenes
+from loadcam.config import Config, DetectConfig
+from loadcam.detect.exposure import exposure_floor, frame_median_v
+from loadcam.render import Scene, render
+from loadcam.track.pipeline import Tracker
+from loadcam.types import Frame
+
+WHITE_LO, WHITE_HI = colour_thresholds("white")
+WHITE = dataclasses.replace(
+    Config(), detect=dataclasses.replace(Config().detect, hsv_lo=WHITE_LO, hsv_hi=WHITE_HI)
+)
+
+
+def _with(cfg: Config, **detect: float) -> Config:
+    return dataclasses.replace(cfg, detect=dataclasses.replace(cfg.detect, **detect))
+
+
+def _white_scene(gain: float, load_ned_m: tuple[float, float, float]) -> Scene:
+    return Scene(
+        load_ned_m=load_ned_m,
+        load_bgr=(232, 232, 228),
+        ground_gain=0.35,
+        exposure_gain=gain,
+        noise_sigma=2.0,
+    )
+
+
+HANGING = (0.1, -0.05, 0.99)
+
+
+def test_a_white_load_at_exposure_0_6_is_found_with_the_floor_following_the_frame() -> None:
+    image, truth = render(_white_scene(0.6, HANGING), WHITE)
+    assert truth["visible_fraction"] == 1.0
+    fixed = Tracker(_with(WHITE, v_floor_contrast=0.0)).process(Frame(image, 0, 0))
+    assert not fixed.valid  # the premise: V >= 120 loses the shaded side
+    msg = Tracker(WHITE).process(Frame(image, 0, 0))
+    assert msg.valid and msg.pixel is not None
+    assert math.dist(msg.pixel, truth["pixel"]) < 0.5
+
+
+@pytest.mark.parametrize("gain", [0.6, 1.0, 1.5])
+def test_the_ground_alone_is_no_load_at_any_exposure(gain: float) -> None:
+    image, truth = render(_white_scene(gain, (0.0, 0.98, 0.17)), WHITE)  # swung out of view
+    assert truth["visible_fraction"] == 0.0
+    assert not Tracker(WHITE).process(Frame(image, 0, 0)).valid
+
+
+def test_the_floor_is_lowered_only_and_only_for_a_light_load() -> None:
+    dim = np.full((48, 64, 3), 40, np.uint8)
+    bright = np.full((48, 64, 3), 90, np.uint8)
+    white = DetectConfig(hsv_lo=[0, 0, 120], hsv_hi=[179, 90, 255])
+    assert frame_median_v(dim) == 40.0
+    assert exposure_floor(dim, white).hsv_lo == [0, 0, 64]  # 1.6 x 40
+    assert exposure_floor(bright, white).hsv_lo == [0, 0, 120]  # 1.6 x 90 > 120: never raised
+    off = dataclasses.replace(white, v_floor_contrast=0.0)
+    assert exposure_floor(dim, off) is off
+    black = DetectConfig()  # V <= 60: no floor to move
+    assert exposure_floor(dim, black) is black
+
+
+# White loads of the tuning seeds (our renderer) at exposure 0.60-0.63 that the fixed floor
+# (V >= 120) missed: the shaded side below it left a crescent of 0.35-0.4 x the load's area.
+@pytest.mark.parametrize("seed,index", [(7, 756), (8, 336), (8, 371)])
+def test_white_loads_at_dark_exposure_of_the_tuning_seeds_are_found(seed: int, index: int) -> None:
+    *_, (cfg, sc, values) = variation_scenes(seed, index + 1)
+    assert values["load"] == "white" and values["exposure"] == "dark"
+    image, truth = render(sc, cfg)
+    assert truth["visible_fraction"] >= 0.7
+    frame = Frame(image, 0, 0, attitude=sc.attitude, gimbal_rad=sc.gimbal_rad)
+    assert not Tracker(_with(cfg, v_floor_contrast=0.0)).process(frame).valid
+    msg = Tracker(cfg).process(frame)
+    assert msg.valid and msg.load_ned_m is not None
+    va, vb = np.asarray(msg.load_ned_m), np.asarray(sc.load_ned_m)
+    cos = float(va @ vb / np.linalg.norm(va) / np.linalg.norm(vb))
+    assert math.degrees(math.acos(min(1.0, cos))) < 0.5

@@ -186,6 +186,9 @@ def threshold(image_bgr: np.ndarray, params: DetectConfig) -> np.ndarray:
 def open_mask(mask: np.ndarray, params: DetectConfig) -> np.ndarray:
     """Step 4: erode then dilate (an opening) with an elliptic kernel."""
     k = _kernel(params.kernel_px)
+    if params.erode_iterations and params.erode_iterations == params.dilate_iterations:
+        # one call for both (the same pixels; an ROI window's opening: ~34 against ~38 µs)
+        return cv2.morphologyEx(mask, cv2.MORPH_OPEN, k, iterations=params.erode_iterations)
     if params.erode_iterations:
         mask = cv2.erode(mask, k, iterations=params.erode_iterations)
     if params.dilate_iterations:

@@ -79,6 +79,9 @@ class Hint:
     # outline_at(u, v): the outline (N x 2 px) a sphere of the load's size seen at (u, v)
     # projects to, for the outline gate (``detect.max_outline_mismatch``); None if unknown.
     outline_at: Callable[[float, float], np.ndarray | None] | None = None
+    # cord_at(u, v, reach_px): the cord's image (N x 3: u, v, width px) from a load seen at
+    # (u, v) towards the attachment point, out to about reach_px (:func:`cord_seen`).
+    cord_at: Callable[[float, float, float], np.ndarray | None] | None = None
 
 
 @dataclass(frozen=True)
@@ -969,6 +972,69 @@ def sphere_shading(
     return float((design[:, 1:] @ coef[1:]).std()) / mean
 
 
+# The cord's evidence (:func:`cord_seen`): sampled from _CORD_REACH[0] to [1] x the radius
+# from the centre (clear of the load's rim, before it widens off the frame), where its
+# image is at most _CORD_MAX_WIDTH x the radius wide; every _CORD_STEP_PX, the mean grey
+# across its middle half against the grey just beside it, on both sides; a sample sees it
+# when both sides differ by more than _CORD_CONTRAST grey levels the same way.
+_CORD_REACH = (1.3, 4.0)
+_CORD_MAX_WIDTH = 1.5
+_CORD_STEP_PX = 2.0
+_CORD_CONTRAST = 6.0
+
+
+def cord_seen(
+    image_bgr: np.ndarray, cord: np.ndarray, centre: tuple[float, float], radius: float
+) -> float | None:
+    """The share of the points along the cord's predicted image (``Hint.cord_at``) where a
+    thin line of the cord's width stands out from the ground on both sides (lighter or
+    darker, whichever more points show): a load hangs on its cord, a flat patch on the
+    ground has none running into it. None when too little of the cord is in the image."""
+    h, w = image_bgr.shape[:2]
+    d = np.hypot(cord[:, 0] - centre[0], cord[:, 1] - centre[1])
+    sel = (d >= _CORD_REACH[0] * radius) & (d <= _CORD_REACH[1] * radius)
+    sel &= cord[:, 2] <= _CORD_MAX_WIDTH * radius
+    sel &= (cord[:, 0] >= 3) & (cord[:, 1] >= 3) & (cord[:, 0] < w - 4) & (cord[:, 1] < h - 4)
+    p = cord[sel]
+    if len(p) < 2:
+        return None
+    arc = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(p[:, 0]), np.diff(p[:, 1])))])
+    if arc[-1] < 0.5 * radius:
+        return None
+    at = np.arange(0.0, arc[-1], _CORD_STEP_PX)
+    x, y = np.interp(at, arc, p[:, 0]), np.interp(at, arc, p[:, 1])
+    width = np.interp(at, arc, p[:, 2])
+    tx, ty = np.gradient(x), np.gradient(y)
+    norm = np.hypot(tx, ty)
+    norm[norm == 0] = 1.0
+    tx, ty = tx / norm, ty / norm
+    side = 0.5 * width + 2.0
+    # the grey of a crop around the samples (their reach plus the widest side step)
+    pad = math.ceil(float(side.max())) + 3
+    x0, y0 = max(int(x.min()) - pad, 0), max(int(y.min()) - pad, 0)
+    x1, y1 = min(int(x.max()) + pad + 1, w), min(int(y.max()) + pad + 1, h)
+    grey = cv2.cvtColor(image_bgr[y0:y1, x0:x1], cv2.COLOR_BGR2GRAY).astype(np.float32)
+
+    def band(across: np.ndarray) -> np.ndarray:
+        """Mean grey at ``across`` px beside the line, over 3 px along it."""
+        xs = np.concatenate([x - across * ty + k * tx for k in (-1.0, 0.0, 1.0)]) - x0
+        ys = np.concatenate([y + across * tx + k * ty for k in (-1.0, 0.0, 1.0)]) - y0
+        got = cv2.remap(
+            grey,
+            xs.astype(np.float32)[None],
+            ys.astype(np.float32)[None],
+            cv2.INTER_LINEAR,
+            borderMode=cv2.BORDER_REPLICATE,
+        )[0]
+        return np.asarray(got.reshape(3, -1).mean(axis=0))
+
+    line = (band(-0.25 * width) + band(0.0 * width) + band(0.25 * width)) / 3.0
+    d1, d2 = line - band(side), line - band(-side)
+    lighter = np.count_nonzero((d1 > _CORD_CONTRAST) & (d2 > _CORD_CONTRAST))
+    darker = np.count_nonzero((d1 < -_CORD_CONTRAST) & (d2 < -_CORD_CONTRAST))
+    return max(lighter, darker) / len(at)
+
+
 # On the tuning seeds (7, 10, 11; 1500 scenes, our renderer with flat ellipses) the loads'
 # shading had 1st percentile 0.02-0.03 but went down to 0.007 for matte loads under a high
 # sun and a bright sky (seed 7 scene 895: the inner disc is evenly lit); the flat patches'
@@ -980,6 +1046,39 @@ def sphere_shading(
 _W_SHADING = 0.003
 _OFF_OUTLINE, _W_OFF_OUTLINE = 0.08, 0.01
 _OFF_SHADING = 0.04
+
+
+# The cord as a depth cue: a load hangs on its cord, a flat patch on the ground has none
+# running into it. A candidate with no cord seen (:func:`cord_seen` below _CORD_SEEN, or
+# none of the cord's image to check) needs at least _NO_CORD_SHADING; one whose cord is
+# seen needs _CORD_RELIEF x the shading it would otherwise. On the tuning seeds 8-12 (5000
+# scenes, our renderer) the cord was seen for 80 % of the loads found (not: a light cord on
+# a bright ground, a dark one on a dark ground, or where it leaves the frame at once) and
+# for none of the 22 look-alikes taken with the load out of view. On seeds 7-12 (6000
+# scenes) this took the false detections from 26 to 14 of 1754 and the misses in view from
+# 43 to 41 of 3418 (0.025 took 11 false, 44 misses; no relief: 14 false, 46 misses).
+_CORD_SEEN, _W_CORD = 0.45, 0.05
+_NO_CORD_SHADING = 0.02
+_CORD_RELIEF = 0.5
+
+
+def _cord_unseen(
+    cand: Candidate, image_bgr: np.ndarray, hint: Hint, factors: dict[str, float]
+) -> float:
+    """1 when no cord is seen running into the candidate (or none can be checked), 0 when
+    it is (soft, :func:`cord_seen` against ``_CORD_SEEN``); records it (``cord_unseen``)
+    and the share of the cord's points seen (``cord_raw``) in ``factors``."""
+    if hint.cord_at is None:
+        return 0.0  # no geometry for the cord: no evidence either way
+    radius = 0.5 * (factors["ellipse_a_px"] + factors["ellipse_b_px"])
+    cord = hint.cord_at(cand.pixel[0], cand.pixel[1], (_CORD_REACH[1] + 0.5) * radius)
+    seen = None if cord is None else cord_seen(image_bgr, cord, cand.pixel, radius)
+    unseen = 1.0
+    if seen is not None:
+        factors["cord_raw"] = seen
+        unseen = 1.0 - _logistic((seen - _CORD_SEEN) / _W_CORD)
+    factors["cord_unseen"] = unseen
+    return unseen
 
 
 def _shading_known(params: DetectConfig, hint: Hint | None) -> bool:
@@ -997,10 +1096,11 @@ def _shading_gate(
 ) -> Candidate:
     """The shading factor on a passing candidate (:func:`sphere_shading` against
     ``detect.min_shading``, or the stricter ``_OFF_SHADING`` when the outline is off the
-    sphere's or, ``strict``, for a rim found in a merged blob): the candidate with its score
-    multiplied by it. Like the outline
-    gate, only with the tracker's geometry (``Hint.outline_at``) and only while acquiring
-    (no prediction): a tracked load is where it was, and the ROI path stays cheap."""
+    sphere's or, ``strict``, for a rim found in a merged blob; at least ``_NO_CORD_SHADING``
+    when no cord is seen running into it, half as much when one is): the candidate with its
+    score multiplied by it. Like the outline gate, only with the tracker's geometry
+    (``Hint.outline_at``) and only while acquiring (no prediction): a tracked load is where
+    it was, and the ROI path stays cheap."""
     if not _shading_known(params, hint):
         return cand  # no tracker geometry: a bare detect() call (a drawn test scene)
     if hint is not None and hint.predicted_px is not None and not strict:
@@ -1018,6 +1118,9 @@ def _shading_gate(
     elif "outline_raw" in factors:
         off = _logistic((factors["outline_raw"] - _OFF_OUTLINE) / _W_OFF_OUTLINE)
         need += off * max(0.0, _OFF_SHADING - need)
+    if hint is not None and shade < max(need, _NO_CORD_SHADING) + 4 * _W_SHADING:
+        unseen = _cord_unseen(cand, image_bgr, hint, factors)
+        need = unseen * max(need, _NO_CORD_SHADING) + (1.0 - unseen) * need * _CORD_RELIEF
     f = _logistic((shade - need) / _W_SHADING)
     factors["shading_raw"] = shade
     factors["shading_need"] = need

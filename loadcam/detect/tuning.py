@@ -16,7 +16,14 @@ import cv2
 import numpy as np
 
 from loadcam.config import DetectConfig
-from loadcam.detect.core import FACTORS, GATES, open_mask, threshold, weakest_gate
+from loadcam.detect.core import (
+    _OFF_OUTLINE,
+    FACTORS,
+    GATES,
+    open_mask,
+    threshold,
+    weakest_gate,
+)
 from loadcam.schema import Load
 
 HSV = list[int]
@@ -219,18 +226,31 @@ def explain_miss(best_reject: dict[str, float], params: DetectConfig) -> str:
         return head + f" ({raw:.2f} of the outline on the fitted ellipse; needs >= 0.45)"
     limit = float(getattr(params, key))
     need = best_reject.get("shading_need", limit) if gate == "shading" else limit
-    if need > limit + 1e-6:
-        # the shading a candidate needs is raised when its outline is off the sphere's
+    if abs(need - limit) > 1e-6:
         return head + (
-            f" (shading {raw:.3f} vs {need:.3f}: detect.min_shading {limit:g}, raised as the "
-            f"outline mismatch is {best_reject.get('outline_raw', math.nan):.2f}: "
-            f"{raw - need:+.3f})"
+            f" (shading {raw:.3f} vs {need:.3f}: detect.min_shading {limit:g}, "
+            f"{_shading_need_why(best_reject, need > limit)}: {raw - need:+.3f})"
         )
     margin = (raw - limit) * sign
     return (
         head
         + f" ({raw_key.removesuffix('_raw')} {raw:.3f} vs detect.{key} {limit:g}: {margin:+.3f})"
     )
+
+
+def _shading_need_why(best_reject: dict[str, float], raised: bool) -> str:
+    """Why a candidate needed other shading than ``detect.min_shading``: its outline off the
+    sphere's, no cord seen running into it (raised), or its cord seen (lowered)."""
+    seen = best_reject.get("cord_raw")
+    if not raised:
+        return f"lowered as its cord is seen ({seen:.2f} of its points)"
+    why = []
+    if best_reject.get("outline_raw", 0.0) > _OFF_OUTLINE:
+        why.append(f"the outline mismatch is {best_reject['outline_raw']:.2f}")
+    if best_reject.get("cord_unseen", 0.0) > 0.5:
+        where = "none of it in view" if seen is None else f"{seen:.2f} of its points"
+        why.append(f"no cord is seen running into it ({where})")
+    return "raised as " + " and ".join(why or ["a rim found in a merged blob"])
 
 
 def explain_rows(

@@ -13,6 +13,7 @@ from loadcam.geometry.camera import (
 from loadcam.geometry.load import (
     LoadEstimate,
     Rig,
+    cord_pixels,
     expected_radius_px,
     load_from_pixel,
     load_from_swing,
@@ -41,6 +42,7 @@ __all__ = [
     "body_from_camera",
     "camera_from_config",
     "camera_position_ned",
+    "cord_pixels",
     "expected_radius_px",
     "load_from_pixel",
     "load_from_swing",

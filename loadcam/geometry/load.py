@@ -26,6 +26,9 @@ from loadcam.geometry.mount import camera_position_ned, m3_ned_from_camera
 from loadcam.geometry.rotations import V3, m3_apply, m3_apply_t
 from loadcam.types import Attitude
 
+# The cord's image starts no nearer the lens than this (the lens model is not valid there).
+_CORD_NEAR_M = 0.02
+
 
 @dataclass(frozen=True)
 class Rig:
@@ -236,3 +239,54 @@ def expected_radius_px(
             return 0.0
         total += math.hypot(u - cu, v - cv)
     return total / len(rays)
+
+
+def cord_pixels(
+    load_ned_m: Sequence[float],
+    rig: Rig,
+    attitude: Attitude,
+    gimbal_rad: Sequence[float] | None,
+    diameter_m: float,
+    reach_px: float,
+    n: int = 24,
+) -> list[tuple[float, float, float]] | None:
+    """The cord's image for a load at ``load_ned_m``: ``n`` points (u, v, width px) along
+    the cord from the top of the load towards the attachment point (NED origin), out to
+    about ``reach_px`` from the load's pixel. The points are spaced evenly in 1 / depth,
+    so evenly in the image (a line's image is affine in 1 / depth); the width is the
+    cord's ``diameter_m`` at that depth. None when the load or the cord's first stretch
+    does not project (behind the camera, beyond the lens model)."""
+    load = [float(x) for x in load_ned_m]
+    dist = math.sqrt(load[0] ** 2 + load[1] ** 2 + load[2] ** 2)
+    if dist <= 0.5 * rig.load_diameter_m:
+        return None
+    top = [x * (1.0 - 0.5 * rig.load_diameter_m / dist) for x in load]
+    a = load_in_camera((0.0, 0.0, 0.0), rig, attitude, gimbal_rad)
+    b = load_in_camera(top, rig, attitude, gimbal_rad)
+    near = max(a[2], _CORD_NEAR_M)
+    if b[2] <= near:
+        return None
+    camera = rig.camera
+
+    def at_depth(z: float) -> tuple[float, float, float] | None:
+        t = (z - b[2]) / (a[2] - b[2])  # 0 at the load's top, 1 at the attachment
+        p = (b[0] + t * (a[0] - b[0]), b[1] + t * (a[1] - b[1]), z)
+        u, v, ok = camera.pixel_from_ray1(*p)
+        # the width: a point one cord diameter to the side (along the image's x axis)
+        us, _vs, ok_s = camera.pixel_from_ray1(p[0] + diameter_m, p[1], z)
+        return (u, v, abs(us - u)) if ok and ok_s else None
+
+    start, mid = at_depth(b[2]), at_depth(0.5 * (b[2] + near))
+    if start is None or mid is None:
+        return None
+    # image distance per unit of 1 / depth, from the load's top to the midpoint
+    rate = math.hypot(mid[0] - start[0], mid[1] - start[1]) / (2.0 / (b[2] + near) - 1.0 / b[2])
+    w_far = min(1.0 / near, 1.0 / b[2] + reach_px / rate) if rate > 0 else 1.0 / near
+    out = []
+    for i in range(n):
+        w = 1.0 / b[2] + (w_far - 1.0 / b[2]) * i / (n - 1)
+        p = at_depth(1.0 / w)
+        if p is None:
+            break
+        out.append(p)
+    return out if len(out) >= 2 else None

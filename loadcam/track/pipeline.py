@@ -37,6 +37,7 @@ from loadcam.detect.adaptive import ADAPT_MIN_CONFIDENCE, VWindow, adapted, lear
 from loadcam.geometry import (
     Rig,
     camera_from_config,
+    cord_pixels,
     expected_radius_px,
     load_from_pixel,
     load_in_camera,
@@ -239,8 +240,20 @@ class Tracker:
             pts = silhouette_px(centre, 0.5 * rig.load_diameter_m, rig.camera)
             return None if pts is None else np.asarray(pts)
 
+        def cord_at(u: float, v: float, reach_px: float) -> np.ndarray | None:
+            est = load_from_pixel((u, v), rig, attitude, gimbal)
+            if not est.valid or est.load_ned_m is None:
+                return None
+            pts = cord_pixels(est.load_ned_m, rig, attitude, gimbal, cable_m, reach_px)
+            return None if pts is None else np.asarray(pts)
+
+        cable_m = self.cfg.load.cable_diameter_m
         return Hint(
-            pixel, radius if radius > 0 else None, radius_at=radius_at, outline_at=outline_at
+            pixel,
+            radius if radius > 0 else None,
+            radius_at=radius_at,
+            outline_at=outline_at,
+            cord_at=cord_at,
         )
 
     def process(

@@ -57,6 +57,7 @@ detect:
   coarse: true  # full-frame search: find candidate regions on a half-size image first
   adaptive: false  # re-centre the V window on the load's own pixels of confident detections (auto-exposure, clouds; docs/vision.md); off until the benchmark shows it helps
   v_floor_contrast: 1.6  # [0.0..20.0] a light load's V floor (hsv_lo V > 0) follows the exposure down: it is lowered to this x the frame's median V when that is lower (auto-exposure, a cloud darken the ground and the load alike); never raised; 0 disables
+  v_ceiling_contrast: 0.6  # [0.0..1.0] a dark load's V ceiling (hsv_lo V = 0) follows the exposure down: it is lowered to this x the frame's median V when that is lower (a dark frame's ground would enter the mask and join the load); never raised; 0 disables
   min_score: 0.3  # [0.0..1.0] accept the best blob whose score (size x shape x distance to the prediction, each a soft gate that is 0.5 at its key's value) is at least this; the message's confidence
 control:
   rate_hz: 100.0  # [1.0..1000.0] control loop rate

@@ -236,6 +236,14 @@ class DetectConfig:
         "to this x the frame's median V when that is lower (auto-exposure, a cloud darken "
         "the ground and the load alike); never raised; 0 disables",
     )
+    v_ceiling_contrast: float = key(
+        0.6,
+        lo=0.0,
+        hi=1.0,
+        doc="a dark load's V ceiling (hsv_lo V = 0) follows the exposure down: it is lowered "
+        "to this x the frame's median V when that is lower (a dark frame's ground would enter "
+        "the mask and join the load); never raised; 0 disables",
+    )
     min_score: float = key(
         0.3,
         lo=0.0,

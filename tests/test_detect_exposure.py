@@ -1,7 +1,8 @@
-"""The V floor of a light load follows the frame's exposure (``detect.v_floor_contrast``,
-:mod:`loadcam.detect.exposure`): a white load over a dark ground found at exposure 0.6,
-where the configured floor (V >= 120) loses its shaded side; bright frames keep the
-configured bounds; a dark load's thresholds are never touched."""
+"""The V bound follows the frame's exposure (:mod:`loadcam.detect.exposure`): a white load
+over a dark ground found at exposure 0.6, where the configured floor (V >= 120) loses its
+shaded side (``detect.v_floor_contrast``); at exposure 0.68 the ground's dark no longer joins
+a dark patch into a false detection (``detect.v_ceiling_contrast``); bright frames keep the
+configured bounds."""
 
 from __future__ import annotations
 
@@ -58,17 +59,22 @@ def test_the_ground_alone_is_no_load_at_any_exposure(gain: float) -> None:
     assert not Tracker(WHITE).process(Frame(image, 0, 0)).valid
 
 
-def test_the_floor_is_lowered_only_and_only_for_a_light_load() -> None:
+def test_the_bounds_are_lowered_only_the_floor_for_a_light_load_the_ceiling_for_a_dark() -> None:
     dim = np.full((48, 64, 3), 40, np.uint8)
     bright = np.full((48, 64, 3), 90, np.uint8)
     white = DetectConfig(hsv_lo=[0, 0, 120], hsv_hi=[179, 90, 255])
     assert frame_median_v(dim) == 40.0
     assert exposure_floor(dim, white).hsv_lo == [0, 0, 64]  # 1.6 x 40
+    assert exposure_floor(dim, white).hsv_hi == [179, 90, 255]
     assert exposure_floor(bright, white).hsv_lo == [0, 0, 120]  # 1.6 x 90 > 120: never raised
     off = dataclasses.replace(white, v_floor_contrast=0.0)
     assert exposure_floor(dim, off) is off
-    black = DetectConfig()  # V <= 60: no floor to move
-    assert exposure_floor(dim, black) is black
+    black = DetectConfig()  # V <= 60
+    assert exposure_floor(dim, black).hsv_hi == [179, 255, 24]  # 0.6 x 40
+    assert exposure_floor(dim, black).hsv_lo == [0, 0, 0]
+    assert exposure_floor(np.full((48, 64, 3), 160, np.uint8), black) is black  # 96 > 60
+    off = dataclasses.replace(black, v_ceiling_contrast=0.0)
+    assert exposure_floor(dim, off) is off
 
 
 # White loads of the tuning seeds (our renderer) at exposure 0.60-0.63 that the fixed floor
@@ -86,3 +92,16 @@ def test_white_loads_at_dark_exposure_of_the_tuning_seeds_are_found(seed: int, i
     va, vb = np.asarray(msg.load_ned_m), np.asarray(sc.load_ned_m)
     cos = float(va @ vb / np.linalg.norm(va) / np.linalg.norm(vb))
     assert math.degrees(math.acos(min(1.0, cos))) < 0.5
+
+
+def test_a_brown_ball_at_dark_exposure_is_no_load_with_the_ceiling_following_the_frame() -> None:
+    """9/256 (tuning seed, exposure 0.68, the load out of view): a brown ball of the load's
+    size on the ground (V 64-71 here) is inside the fixed ceiling (V <= 70) and passes as the
+    load; the ceiling at 0.6 x the frame's median (59) leaves most of it out."""
+    *_, (cfg, sc, values) = variation_scenes(9, 257)
+    assert values["load"] == "black" and values["exposure"] == "dark"
+    image, truth = render(sc, cfg)
+    assert truth["visible_fraction"] == 0.0
+    frame = Frame(image, 0, 0, attitude=sc.attitude, gimbal_rad=sc.gimbal_rad)
+    assert Tracker(_with(cfg, v_ceiling_contrast=0.0)).process(frame).valid  # the premise
+    assert not Tracker(cfg).process(frame).valid

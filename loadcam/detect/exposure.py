@@ -1,11 +1,14 @@
-"""The V floor of a light load that follows the frame's exposure (``detect.v_floor_contrast``).
+"""The V bound that follows the frame's exposure: a light load's floor
+(``detect.v_floor_contrast``), a dark load's ceiling (``detect.v_ceiling_contrast``).
 
 Auto-exposure or a cloud scales the ground and the load alike: a white load whose shaded
 side is above a V floor of 120 at exposure 1 falls to ~80 at exposure 0.6, while the ground
 it hangs over falls from ~65 to ~40. The contrast between them stays, so the floor is lowered
 to ``v_floor_contrast`` x the frame's median V (the ground: the load covers a few % of the
 frame) when that is below the configured floor; it is never raised, so a bright frame keeps
-the configured bounds. A pure function of the frame and the config.
+the configured bounds. Mirrored for a dark load: a fixed ceiling (V <= 70) takes in the
+dark squares of a checkered ground at exposure 0.6, which join the load; its ceiling is
+lowered to ``v_ceiling_contrast`` x the median. A pure function of the frame and the config.
 """
 
 from __future__ import annotations
@@ -36,16 +39,23 @@ def frame_median_v(image_bgr: np.ndarray) -> float:
 
 
 def exposure_floor(image_bgr: np.ndarray, params: DetectConfig) -> DetectConfig:
-    """``params`` with the V floor lowered to ``v_floor_contrast`` x the frame's median V when
-    that is below ``hsv_lo`` V; unchanged for a dark load (floor 0) or with the rule off."""
-    floor = params.hsv_lo[2]
-    if floor <= 0 or params.v_floor_contrast <= 0:
+    """``params`` with the V bound that the exposure moves lowered with the frame's median V:
+    a light load's floor (``hsv_lo`` V > 0) to ``v_floor_contrast`` x the median, a dark
+    load's ceiling (floor 0) to ``v_ceiling_contrast`` x the median, each only when that is
+    below the configured bound; unchanged with the rule off."""
+    floor, ceiling = params.hsv_lo[2], params.hsv_hi[2]
+    contrast = params.v_floor_contrast if floor > 0 else params.v_ceiling_contrast
+    if contrast <= 0:
         return params
-    lowered = max(int(params.v_floor_contrast * frame_median_v(image_bgr)), 1)
-    if lowered >= floor:
+    bound = floor if floor > 0 else ceiling
+    lowered = max(int(contrast * frame_median_v(image_bgr)), 1)
+    if lowered >= bound:
         return params
     if _LAST and _LAST[0][0] is params and _LAST[0][1] == lowered:
         return _LAST[0][2]
-    out = dataclasses.replace(params, hsv_lo=[params.hsv_lo[0], params.hsv_lo[1], lowered])
+    if floor > 0:
+        out = dataclasses.replace(params, hsv_lo=[params.hsv_lo[0], params.hsv_lo[1], lowered])
+    else:
+        out = dataclasses.replace(params, hsv_hi=[params.hsv_hi[0], params.hsv_hi[1], lowered])
     _LAST[:] = [(params, lowered, out)]
     return out

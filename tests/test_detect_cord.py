@@ -35,8 +35,12 @@ def _frame(image: np.ndarray, sc: Scene) -> Frame:
 # every other gate (the detector of main fa809e4 took them, confidence 0.68-0.88): a round
 # disc near the image centre (8/559, shading 0.009) and one cut by the image's top edge
 # (7/249, shading 0.013, where the outline cannot be checked; another blob, rejected by
-# its shape, is then the closest to passing, so the miss is explained by that one).
-@pytest.mark.parametrize("seed,index,closest", [(8, 559, True), (7, 249, False)])
+# its shape, is then the closest to passing, so the miss is explained by that one); two
+# whose outline is a little off the sphere's, with shading 0.031 and 0.050 (8/479, 10/388:
+# the off outline's raise counts twice without a cord).
+@pytest.mark.parametrize(
+    "seed,index,closest", [(8, 559, True), (7, 249, False), (8, 479, True), (10, 388, True)]
+)
 def test_a_flat_patch_with_no_cord_into_it_is_no_load(seed: int, index: int, closest: bool) -> None:
     cfg, sc = _scene(seed, index)
     image, truth = render(sc, cfg)

@@ -1050,16 +1050,19 @@ _OFF_SHADING = 0.04
 
 # The cord as a depth cue: a load hangs on its cord, a flat patch on the ground has none
 # running into it. A candidate with no cord seen (:func:`cord_seen` below _CORD_SEEN, or
-# none of the cord's image to check) needs at least _NO_CORD_SHADING; one whose cord is
-# seen needs _CORD_RELIEF x the shading it would otherwise. On the tuning seeds 8-12 (5000
+# none of the cord's image to check) needs at least _NO_CORD_SHADING, and an outline off
+# the sphere's raises its need _NO_CORD_RAISE times as much again; one whose cord is seen
+# needs _CORD_RELIEF x the shading it would otherwise. On the tuning seeds 8-12 (5000
 # scenes, our renderer) the cord was seen for 80 % of the loads found (not: a light cord on
 # a bright ground, a dark one on a dark ground, or where it leaves the frame at once) and
 # for none of the 22 look-alikes taken with the load out of view. On seeds 7-12 (6000
-# scenes) this took the false detections from 26 to 14 of 1754 and the misses in view from
-# 43 to 41 of 3418 (0.025 took 11 false, 44 misses; no relief: 14 false, 46 misses).
+# scenes, main 9f557b5) this took the false detections from 25 to 9 of 1754, the misses in
+# view 15 to 15 of 3418 (without the raise: 13 and 15; the raise for a merged rim's need
+# too: 8 and 20; at 0.5: 10 and 19 with it).
 _CORD_SEEN, _W_CORD = 0.45, 0.05
 _NO_CORD_SHADING = 0.02
 _CORD_RELIEF = 0.5
+_NO_CORD_RAISE = 1.0
 
 
 def _cord_unseen(
@@ -1096,8 +1099,9 @@ def _shading_gate(
 ) -> Candidate:
     """The shading factor on a passing candidate (:func:`sphere_shading` against
     ``detect.min_shading``, or the stricter ``_OFF_SHADING`` when the outline is off the
-    sphere's or, ``strict``, for a rim found in a merged blob; at least ``_NO_CORD_SHADING``
-    when no cord is seen running into it, half as much when one is): the candidate with its
+    sphere's or, ``strict``, for a rim found in a merged blob; at least ``_NO_CORD_SHADING``,
+    and an off outline's raise twice, when no cord is seen running into it; half as much
+    when one is): the candidate with its
     score multiplied by it. Like the outline gate, only with the tracker's geometry
     (``Hint.outline_at``) and only while acquiring (no prediction): a tracked load is where
     it was, and the ROI path stays cheap."""
@@ -1118,9 +1122,12 @@ def _shading_gate(
     elif "outline_raw" in factors:
         off = _logistic((factors["outline_raw"] - _OFF_OUTLINE) / _W_OFF_OUTLINE)
         need += off * max(0.0, _OFF_SHADING - need)
-    if hint is not None and shade < max(need, _NO_CORD_SHADING) + 4 * _W_SHADING:
+    # with no cord seen: at least _NO_CORD_SHADING, and an off outline's raise again
+    raised = 0.0 if strict else need - params.min_shading
+    alone = max(need, _NO_CORD_SHADING) + _NO_CORD_RAISE * raised
+    if hint is not None and shade < alone + 4 * _W_SHADING:
         unseen = _cord_unseen(cand, image_bgr, hint, factors)
-        need = unseen * max(need, _NO_CORD_SHADING) + (1.0 - unseen) * need * _CORD_RELIEF
+        need = unseen * alone + (1.0 - unseen) * need * _CORD_RELIEF
     f = _logistic((shade - need) / _W_SHADING)
     factors["shading_raw"] = shade
     factors["shading_need"] = need

@@ -1039,12 +1039,12 @@ def cord_seen(
 # shading had 1st percentile 0.02-0.03 but went down to 0.007 for matte loads under a high
 # sun and a bright sky (seed 7 scene 895: the inner disc is evenly lit); the flat patches'
 # median was 0.01. So the gate alone is low (0.01). A candidate whose outline is off the
-# sphere's (outline mismatch above _OFF_OUTLINE; the loads' 99th percentile was 0.02 for
+# sphere's (outline mismatch above OFF_OUTLINE; the loads' 99th percentile was 0.02 for
 # black, 0.16 for the others, the flat patches' median 0.2) must show clear shading,
 # _OFF_SHADING: together they rejected 135 of the 163 flat patches the other gates took
 # and 2 of 926 loads (0.005 rejected 118 and 1, 0.015 143 and 4).
 _W_SHADING = 0.003
-_OFF_OUTLINE, _W_OFF_OUTLINE = 0.08, 0.01
+OFF_OUTLINE, _W_OFF_OUTLINE = 0.08, 0.01
 _OFF_SHADING = 0.04
 
 
@@ -1120,7 +1120,7 @@ def _shading_gate(
     if strict:  # a rim found in a merged blob: half a circle is a weaker hypothesis
         need = max(need, _OFF_SHADING)
     elif "outline_raw" in factors:
-        off = _logistic((factors["outline_raw"] - _OFF_OUTLINE) / _W_OFF_OUTLINE)
+        off = _logistic((factors["outline_raw"] - OFF_OUTLINE) / _W_OFF_OUTLINE)
         need += off * max(0.0, _OFF_SHADING - need)
     # with no cord seen: at least _NO_CORD_SHADING, and an off outline's raise again
     raised = 0.0 if strict else need - params.min_shading

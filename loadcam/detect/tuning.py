@@ -17,9 +17,9 @@ import numpy as np
 
 from loadcam.config import DetectConfig
 from loadcam.detect.core import (
-    _OFF_OUTLINE,
     FACTORS,
     GATES,
+    OFF_OUTLINE,
     open_mask,
     threshold,
     weakest_gate,
@@ -245,7 +245,7 @@ def _shading_need_why(best_reject: dict[str, float], raised: bool) -> str:
     if not raised:
         return f"lowered as its cord is seen ({seen:.2f} of its points)"
     why = []
-    if best_reject.get("outline_raw", 0.0) > _OFF_OUTLINE:
+    if best_reject.get("outline_raw", 0.0) > OFF_OUTLINE:
         why.append(f"the outline mismatch is {best_reject['outline_raw']:.2f}")
     if best_reject.get("cord_unseen", 0.0) > 0.5:
         where = "none of it in view" if seen is None else f"{seen:.2f} of its points"

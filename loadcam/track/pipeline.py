@@ -240,6 +240,8 @@ class Tracker:
             pts = silhouette_px(centre, 0.5 * rig.load_diameter_m, rig.camera)
             return None if pts is None else np.asarray(pts)
 
+        cable_m = self.cfg.load.cable_diameter_m
+
         def cord_at(u: float, v: float, reach_px: float) -> np.ndarray | None:
             est = load_from_pixel((u, v), rig, attitude, gimbal)
             if not est.valid or est.load_ned_m is None:
@@ -247,7 +249,6 @@ class Tracker:
             pts = cord_pixels(est.load_ned_m, rig, attitude, gimbal, cable_m, reach_px)
             return None if pts is None else np.asarray(pts)
 
-        cable_m = self.cfg.load.cable_diameter_m
         return Hint(
             pixel,
             radius if radius > 0 else None,

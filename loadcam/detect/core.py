@@ -523,13 +523,6 @@ def _circle_fit(q: np.ndarray) -> tuple[float, float, float] | None:
     return mx + uc, my + vc, math.sqrt(rad2)
 
 
-def _circle_support(q: np.ndarray, circle: tuple[float, float, float]) -> float:
-    """Share of the points within max(1 px, 8 %) of the circle."""
-    cx, cy, rad = circle
-    d = np.abs(np.hypot(q[:, 0] - cx, q[:, 1] - cy) - rad)
-    return float((d < max(1.0, 0.08 * rad)).mean())
-
-
 def _ransac_circle(q: np.ndarray, tries: int = 24) -> tuple[float, float, float] | None:
     """The circle through three outline points (a third of the outline apart, at ``tries``
     offsets) that the most points lie on."""

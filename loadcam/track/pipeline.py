@@ -226,27 +226,30 @@ class Tracker:
         if predicted is not None:
             pixel = pixel_from_load(predicted, rig, attitude, gimbal)
 
-        def radius_at(u: float, v: float) -> float:
+        def load_at(u: float, v: float) -> tuple[float, float, float] | None:
+            """The load seen at pixel (u, v) (on the cable-length sphere), or None."""
             est = load_from_pixel((u, v), rig, attitude, gimbal)
-            if not est.valid:
-                return radius
-            return expected_radius_px(rig, attitude, gimbal, est.load_ned_m)
+            return est.load_ned_m if est.valid else None
+
+        def radius_at(u: float, v: float) -> float:
+            load = load_at(u, v)
+            return radius if load is None else expected_radius_px(rig, attitude, gimbal, load)
 
         def outline_at(u: float, v: float) -> np.ndarray | None:
-            est = load_from_pixel((u, v), rig, attitude, gimbal)
-            if not est.valid or est.load_ned_m is None:
+            load = load_at(u, v)
+            if load is None:
                 return None
-            centre = load_in_camera(est.load_ned_m, rig, attitude, gimbal)
+            centre = load_in_camera(load, rig, attitude, gimbal)
             pts = silhouette_px(centre, 0.5 * rig.load_diameter_m, rig.camera)
             return None if pts is None else np.asarray(pts)
 
         cable_m = self.cfg.load.cable_diameter_m
 
         def cord_at(u: float, v: float, reach_px: float) -> np.ndarray | None:
-            est = load_from_pixel((u, v), rig, attitude, gimbal)
-            if not est.valid or est.load_ned_m is None:
+            load = load_at(u, v)
+            if load is None:
                 return None
-            pts = cord_pixels(est.load_ned_m, rig, attitude, gimbal, cable_m, reach_px)
+            pts = cord_pixels(load, rig, attitude, gimbal, cable_m, reach_px)
             return None if pts is None else np.asarray(pts)
 
         return Hint(

@@ -105,3 +105,19 @@ def test_a_brown_ball_at_dark_exposure_is_no_load_with_the_ceiling_following_the
     frame = Frame(image, 0, 0, attitude=sc.attitude, gimbal_rad=sc.gimbal_rad)
     assert Tracker(_with(cfg, v_ceiling_contrast=0.0)).process(frame).valid  # the premise
     assert not Tracker(cfg).process(frame).valid
+
+
+def test_the_count_tells_whether_the_bound_stands_as_the_median_would() -> None:
+    """``exposure_floor`` first counts the sample's pixels below the least median that keeps
+    the configured bound; it must decide as the median itself does, at any exposure."""
+    from loadcam.detect.exposure import _least_keeping, _median_at_least, _median_v, _sample
+
+    rng = np.random.default_rng(10)
+    for _ in range(300):
+        h, w = int(rng.integers(16, 200)), int(rng.integers(16, 200))
+        image = rng.normal(rng.integers(0, 256), rng.uniform(1, 60), (h, w, 3))
+        sample = _sample(np.clip(image, 0, 255).astype(np.uint8))
+        median = _median_v(sample)
+        for contrast, bound in ((0.6, 60), (1.6, 120), (1.6, 1), (2.5, 200), (0.01, 3)):
+            keeps = max(int(contrast * median), 1) >= bound
+            assert _median_at_least(sample, _least_keeping(contrast, bound)) == keeps

@@ -14,6 +14,7 @@ lowered to ``v_ceiling_contrast`` x the median. A pure function of the frame and
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import cv2
 import numpy as np
@@ -28,14 +29,42 @@ _MEDIAN_STEP = 16
 _LAST: list[tuple[DetectConfig, int, DetectConfig]] = []
 
 
-def frame_median_v(image_bgr: np.ndarray) -> float:
-    """The median V (max of B, G, R) of a sample of the frame's pixels."""
+def _sample(image_bgr: np.ndarray) -> np.ndarray:
+    """The pixels whose V the median is taken of (one in ``_MEDIAN_STEP`` x ``_MEDIAN_STEP``)."""
     h, w = image_bgr.shape[:2]
     size = (max(w // _MEDIAN_STEP, 1), max(h // _MEDIAN_STEP, 1))
-    b, g, r = cv2.split(cv2.resize(image_bgr, size, interpolation=cv2.INTER_NEAREST))
+    return cv2.resize(image_bgr, size, interpolation=cv2.INTER_NEAREST)
+
+
+def _median_v(sample: np.ndarray) -> float:
+    b, g, r = cv2.split(sample)
     v = cv2.max(cv2.max(b, g), r).ravel()
     half = v.size // 2
     return float(np.partition(v, half)[half])
+
+
+def frame_median_v(image_bgr: np.ndarray) -> float:
+    """The median V (max of B, G, R) of a sample of the frame's pixels."""
+    return _median_v(_sample(image_bgr))
+
+
+@functools.lru_cache(maxsize=64)
+def _least_keeping(contrast: float, bound: int) -> int:
+    """The smallest median V (0-256) for which the lowered bound is not below ``bound``:
+    at or above it the configured bound stands (256: it never does)."""
+    return next((m for m in range(256) if max(int(contrast * m), 1) >= bound), 256)
+
+
+def _median_at_least(sample: np.ndarray, m: int) -> bool:
+    """Whether the median V of ``sample`` (as :func:`_median_v` takes it) is >= m, told
+    without the median: it is unless more than half the pixels have V < m (every
+    channel <= m - 1)."""
+    if m <= 0:
+        return True
+    if m > 255:
+        return False
+    below = cv2.countNonZero(cv2.inRange(sample, (0, 0, 0), (m - 1, m - 1, m - 1)))
+    return below <= (sample.shape[0] * sample.shape[1]) // 2
 
 
 def exposure_floor(image_bgr: np.ndarray, params: DetectConfig) -> DetectConfig:
@@ -48,7 +77,12 @@ def exposure_floor(image_bgr: np.ndarray, params: DetectConfig) -> DetectConfig:
     if contrast <= 0:
         return params
     bound = floor if floor > 0 else ceiling
-    lowered = max(int(contrast * frame_median_v(image_bgr)), 1)
+    sample = _sample(image_bgr)
+    # most frames keep the configured bound: told by one count over the sample (a 640x480
+    # frame of bench vision, one core: ~10 us with the count, ~17 us with the median)
+    if _median_at_least(sample, _least_keeping(contrast, bound)):
+        return params
+    lowered = max(int(contrast * _median_v(sample)), 1)
     if lowered >= bound:
         return params
     if _LAST and _LAST[0][0] is params and _LAST[0][1] == lowered:

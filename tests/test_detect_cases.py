@@ -362,6 +362,36 @@ def test_roi_search_gives_the_full_frame_answer() -> None:
     assert roi.area_px == full.area_px
 
 
+def test_the_tight_window_gives_the_roi_windows_answer(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Tracking looks first in a window hugging the predicted blob (``_tight_search``), for
+    fewer pixels; whenever it answers, the answer is the ROI window's, field for field
+    (rendered scenes with the bench's distractors, predictions 3 px to 1.2 R off)."""
+    from loadcam.benchmarks.vision import _frames
+    from loadcam.config import Config
+    from loadcam.detect import core
+
+    cfg = Config()
+    used = []
+    tight = core._tight_search
+
+    def spy(*args: object) -> object:
+        got = tight(*args)  # type: ignore[arg-type]
+        used.append(got is not None)
+        return got
+
+    answers = []
+    for image, truth, _scene in _frames(cfg, 12, seed=5):
+        u, v = truth["pixel"]
+        for off in (3.0, 0.3 * R, 1.2 * R):
+            hint = Hint((u + off, v - 0.5 * off), R)
+            monkeypatch.setattr(core, "_tight_search", spy)
+            first = detect(image, cfg.detect, hint)
+            monkeypatch.setattr(core, "_tight_search", lambda *a: None)
+            answers.append((first, detect(image, cfg.detect, hint)))
+    assert all(a == b for a, b in answers)
+    assert sum(used) >= 0.5 * len(used) and not all(used)  # both ways were taken
+
+
 def test_roi_window_is_clipped_to_the_image() -> None:
     img = disc(ground(15), (20.0, 460.0))
     r = detect(img, DEFAULT, Hint((20.0, 460.0), R))

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -97,6 +97,9 @@ class Candidate:
     ellipse_residual_px: float = 0.0
     cut: bool = False  # touches the image edge (or the ROI's): centre from the ellipse fit
     factors: dict[str, float] | None = None  # the score's factors and raw measures
+    # the image box (x0, y0, x1, y1, unclipped) the measures read: the blob's and its
+    # fitted ellipse's (``_tight_search`` checks that it lies where its mask is the ROI's)
+    extent: tuple[int, int, int, int] | None = None
 
 
 @dataclass(frozen=True)
@@ -736,13 +739,13 @@ def _score_blob(
     )
     axis = min(da, db) / max(da, db)
     ell_area = 0.25 * math.pi * da * db
-    # Fill: the share of the fitted ellipse (inside the window) that the blob covers.
-    mx0, my0 = (
-        max(math.floor(cx - 0.5 * max(da, db)) - x0 - 1, 0),
-        max(math.floor(cy - 0.5 * max(da, db)) - y0 - 1, 0),
-    )
-    mx1 = min(math.ceil(cx + 0.5 * max(da, db)) - x0 + 2, mask.shape[1])
-    my1 = min(math.ceil(cy + 0.5 * max(da, db)) - y0 + 2, mask.shape[0])
+    # Fill: the share of the fitted ellipse (inside the window) that the blob covers, over
+    # the ellipse's box (image coordinates ex0..ex1, ey0..ey1; clipped to the window)
+    half_major = 0.5 * max(da, db)
+    ex0, ey0 = math.floor(cx - half_major) - 1, math.floor(cy - half_major) - 1
+    ex1, ey1 = math.ceil(cx + half_major) + 2, math.ceil(cy + half_major) + 2
+    mx0, my0 = max(ex0 - x0, 0), max(ey0 - y0, 0)
+    mx1, my1 = min(ex1 - x0, mask.shape[1]), min(ey1 - y0, mask.shape[0])
     fill, excess = 0.0, 1.0
     filled = None  # the filled blob over the ellipse's box, when drawn
     if mx1 > mx0 and my1 > my0:
@@ -828,7 +831,8 @@ def _score_blob(
         if m["m00"] > 0:
             centre = (x + m["m10"] / m["m00"], y + m["m01"] / m["m00"])
     area = pm["m00"] + 0.5 * len(contour)
-    cand = Candidate(centre, area, circ, solidity, score, axis, residual, cut, factors)
+    extent = (min(x, ex0), min(y, ey0), max(x + w, ex1), max(y + h, ey1))
+    cand = Candidate(centre, area, circ, solidity, score, axis, residual, cut, factors, extent)
     return cand, factors
 
 
@@ -1279,14 +1283,17 @@ def _search(
     image_wh: tuple[int, int],
     merged_out: list[Merged] | None = None,
     rejects: list[dict[str, float]] | None = None,
+    contours: Sequence[np.ndarray] | None = None,
 ) -> tuple[list[Candidate], str]:
     """Steps 5-6 on one (opened) mask covering ``window`` (x, y, w, h) of the image: the
     candidates that pass every gate, and the reason of the best rejected blob when none does.
     Blobs that may hide a merged load are searched when nothing passed, or handed to
-    ``merged_out`` (for the caller to search once every window was seen)."""
-    contours, _ = cv2.findContours(
-        mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE, offset=(window[0], window[1])
-    )
+    ``merged_out`` (for the caller to search once every window was seen). ``contours``: the
+    mask's external contours in image coordinates, when the caller has found them."""
+    if contours is None:
+        contours, _ = cv2.findContours(
+            mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE, offset=(window[0], window[1])
+        )
     if not contours:
         return [], "nothing"
     max_area = params.max_area_px or math.inf
@@ -1456,6 +1463,87 @@ def roi_window(
     return x0, y0, x1 - x0, y1 - y0
 
 
+# The tight tracking window (:func:`tight_window`): half its side is _TIGHT_RADII x the
+# expected radius plus _TIGHT_PAD_PX (the blob's box, the ellipse box its measures read,
+# 2 px beyond, and the ring of background around it). On the recordings the tracker's
+# prediction was within 0.14 R of the load found at the 95th percentile (hard_light, with
+# its exposure jumps: 1.04 R) and the blob's radius 0.54-1.01 R; a tight window that misses
+# costs its search on top of the ROI window's. Only when it has under _TIGHT_MAX_SHARE of
+# the ROI window's pixels is it worth trying.
+_TIGHT_RADII, _TIGHT_PAD_PX = 1.3, 5
+_TIGHT_MAX_SHARE = 0.6
+
+
+def tight_window(hint: Hint, window: tuple[int, int, int, int]) -> tuple[int, int, int, int] | None:
+    """The tight tracking window (x, y, w, h) around the prediction, inside the ROI
+    ``window``; None when it would not be much smaller."""
+    if hint.predicted_px is None or not hint.expected_radius_px:
+        return None
+    pu, pv = hint.predicted_px
+    half = _TIGHT_RADII * hint.expected_radius_px + _TIGHT_PAD_PX
+    wx, wy, ww, wh = window
+    x0, y0 = max(wx, math.floor(pu - half)), max(wy, math.floor(pv - half))
+    x1, y1 = min(wx + ww, math.ceil(pu + half) + 1), min(wy + wh, math.ceil(pv + half) + 1)
+    if x1 - x0 < 8 or y1 - y0 < 8 or (x1 - x0) * (y1 - y0) > _TIGHT_MAX_SHARE * ww * wh:
+        return None
+    return x0, y0, x1 - x0, y1 - y0
+
+
+def _opening_reach(params: DetectConfig) -> int:
+    """How far (px) a pixel of the opened mask looks into the thresholded one."""
+    return (params.kernel_px // 2) * (params.erode_iterations + params.dilate_iterations)
+
+
+def _tight_search(
+    image_bgr: np.ndarray,
+    params: DetectConfig,
+    hint: Hint,
+    window: tuple[int, int, int, int],
+    image_wh: tuple[int, int],
+) -> Candidate | None:
+    """The textbook tracking view for a fraction of the ROI window's pixels: the load alone
+    in a window hugging its predicted blob (:func:`tight_window`). Its mask is the ROI
+    window's there (thresholded and opened over the opening's reach around it, inside the
+    ROI window), so a lone blob clear of its edges, whose measures read only pixels inside
+    it, is the blob the ROI window's search meets, scored alike; another blob of the ROI
+    window would lie wholly outside the tight one, and could only be ranked before it
+    (nearer the prediction by its box's centre) by surrounding it, far too big to pass.
+    Returns that candidate, or None when any of this does not hold (then the ROI window is
+    searched as before: the answer is the same either way)."""
+    tight = tight_window(hint, window)
+    if tight is None:
+        return None
+    tx, ty, tw, th = tight
+    wx, wy, ww, wh = window
+    reach = _opening_reach(params)
+    gx0, gy0 = max(tx - reach, wx), max(ty - reach, wy)
+    gx1, gy1 = min(tx + tw + reach, wx + ww), min(ty + th + reach, wy + wh)
+    opened = open_mask(threshold(image_bgr[gy0:gy1, gx0:gx1], params), params)
+    mask = opened[ty - gy0 : ty - gy0 + th, tx - gx0 : tx - gx0 + tw]
+    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE, offset=(tx, ty))
+    if len(contours) != 1:
+        return None
+    # clear of the tight window's sides that are not the image's: the ring of background
+    # around the blob and the tail cut's patch (2 px beyond its box) inside the window
+    bx, by, bw, bh = cv2.boundingRect(contours[0])
+    clear = 3
+    lo_x, lo_y = tx + (clear if tx > 0 else 0), ty + (clear if ty > 0 else 0)
+    hi_x = tx + tw - (clear if tx + tw < image_wh[0] else 0)
+    hi_y = ty + th - (clear if ty + th < image_wh[1] else 0)
+    if bx < lo_x or by < lo_y or bx + bw > hi_x or by + bh > hi_y:
+        return None
+    merged: list[Merged] = []  # a merged load's rim search reads beyond the blob: not here
+    cands, _ = _search(image_bgr, mask, params, hint, tight, image_wh, merged, None, contours)
+    if len(cands) != 1 or cands[0].extent is None or not _inside(cands[0], image_wh):
+        return None
+    ex0, ey0, ex1, ey1 = cands[0].extent
+    ex0, ey0 = max(ex0, 0), max(ey0, 0)
+    ex1, ey1 = min(ex1, image_wh[0]), min(ey1, image_wh[1])
+    if ex0 < tx or ey0 < ty or ex1 > tx + tw or ey1 > ty + th:
+        return None
+    return cands[0]
+
+
 _FIRST_OF_3 = np.ones((1, 3), np.uint8)  # with anchor (0, 0): a byte and the next two
 
 
@@ -1566,11 +1654,15 @@ def detect(
     if hint is not None and not return_mask:
         window = roi_window(hint, params, width, height)
         if window is not None:
-            x, y, w, h = window
-            sub = open_mask(threshold(image_bgr[y : y + h, x : x + w], params), params)
-            cands, roi_reason = _search(
-                image_bgr, sub, params, hint, window, (width, height), rejects=rejects
-            )
+            first = _tight_search(image_bgr, params, hint, window, (width, height))
+            if first is not None:
+                cands, roi_reason = [first], "ok"
+            else:
+                x, y, w, h = window
+                sub = open_mask(threshold(image_bgr[y : y + h, x : x + w], params), params)
+                cands, roi_reason = _search(
+                    image_bgr, sub, params, hint, window, (width, height), rejects=rejects
+                )
             if cands:
                 best = _choose(cands, (width, height))
                 return DetectResult(

@@ -6,8 +6,9 @@ time per call of the baseline, full-frame :func:`detect` (all gates), ROI-tracki
 :func:`detect` (a prediction 3 px off the truth), :func:`load_from_pixel`, and the whole
 :meth:`Tracker.process` while tracking. The variants run round-robin on each frame so
 machine noise hits them alike. Targets (issue 10): full-frame <= baseline (ratio <= 1, with
-the default V-only thresholds and with an HSV range), ROI tracking <= 200 µs median at
-640x480 (``ROI_TARGET_US``; at other sizes the ROI's speedup over the baseline is given).
+the default V-only thresholds and with an HSV range: the same scenes with a red load and
+its hue window, ``HSV_LOAD``), ROI tracking <= 200 µs median at 640x480 (``ROI_TARGET_US``;
+at other sizes the ROI's speedup over the baseline is given).
 The figures are also given for clean frames (only the load to score) and cluttered ones (a
 blob in the load's colour of at least a quarter of its size besides the load, or merged
 with it: :func:`cluttered`), each against the baseline on the same frames.
@@ -26,6 +27,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from loadcam.benchmarks.accuracy import LOAD_COLOURS, colour_thresholds
 from loadcam.config import Config
 from loadcam.detect import Hint, detect, detect_baseline, open_mask, threshold
 from loadcam.geometry import Rig, camera_from_config, expected_radius_px, load_from_pixel
@@ -34,6 +36,11 @@ from loadcam.track.pipeline import Tracker
 from loadcam.types import Frame
 
 SIZES = ((640, 480), (1280, 720))
+# The variant with an HSV range: the same scenes with a red load and the thresholds a user
+# sets for it (a hue window across the wrap, saturation and value floors), so both the
+# baseline and detect() convert to HSV and OR two ranges. (The default black load's range
+# is V alone, which detect() thresholds on B, G, R without the conversion.)
+HSV_LOAD = "red"
 # Issue 10's ROI target, at 640x480 on one core: the median ROI-tracking detect() call.
 ROI_TARGET_US = {(640, 480): 200.0}
 
@@ -58,6 +65,11 @@ def _frames(cfg: Config, n: int, seed: int) -> list[tuple[np.ndarray, dict[str, 
         if truth["visible"] and truth.get("visible_fraction", 1.0) >= 0.999:
             out.append((image, truth, scene))
     return out
+
+
+def coloured(scene: Any, cfg: Config) -> np.ndarray:
+    """The scene rendered again with the HSV variant's load (``HSV_LOAD``)."""
+    return render(dataclasses.replace(scene, load_bgr=LOAD_COLOURS[HSV_LOAD]), cfg)[0]
 
 
 def cluttered(image: np.ndarray, params: Any, radius: float, pixel: tuple[float, float]) -> bool:
@@ -122,9 +134,11 @@ def bench_size(width: int, height: int, quick: bool) -> dict[str, Any]:
         )
     }
     params = cfg.detect
-    # A V lower bound needs the HSV conversion (the default black thresholds do not).
-    params_hsv = dataclasses.replace(params, hsv_lo=[0, 0, 1])
-    found = {"baseline": 0, "detect_full": 0, "detect_roi": 0}
+    lo, hi = colour_thresholds(HSV_LOAD)
+    params_hsv = dataclasses.replace(params, hsv_lo=lo, hsv_hi=hi)
+    found = dict.fromkeys(
+        ("baseline", "detect_full", "detect_roi", "baseline_hsv", "detect_full_hsv"), 0
+    )
     kinds: list[str] = []  # per call: "clean" or "cluttered" (see ``cluttered``)
     for image, truth, scene in frames:
         gimbal = scene.gimbal_rad
@@ -133,12 +147,15 @@ def bench_size(width: int, height: int, quick: bool) -> dict[str, Any]:
         kind = "cluttered" if cluttered(image, params, radius, (u, v)) else "clean"
         full_hint = Hint(None, radius)
         roi_hint = Hint((u + 3.0, v - 3.0), radius)
+        image_hsv = coloured(scene, cfg)
         tracker = Tracker(cfg)
         frame = Frame(image, 0, 0, attitude=scene.attitude, gimbal_rad=gimbal)
         tracker.process(frame)  # acquire, so the timed calls track
         found["baseline"] += detect_baseline(image, params) is not None
         found["detect_full"] += detect(image, params, full_hint).found
         found["detect_roi"] += detect(image, params, roi_hint).roi is not None
+        found["baseline_hsv"] += detect_baseline(image_hsv, params_hsv) is not None
+        found["detect_full_hsv"] += detect(image_hsv, params_hsv, full_hint).found
         for seq in range(1, reps + 1):
             kinds.append(kind)
             times["baseline"].append(_time(detect_baseline, image, params))
@@ -147,8 +164,8 @@ def bench_size(width: int, height: int, quick: bool) -> dict[str, Any]:
             times["geometry"].append(_time(load_from_pixel, (u, v), rig, scene.attitude, gimbal))
             f = dataclasses.replace(frame, seq=seq, t_capture_ns=seq * 33_333_333)
             times["tracker"].append(_time(tracker.process, f))
-            times["baseline_hsv"].append(_time(detect_baseline, image, params_hsv))
-            times["detect_full_hsv"].append(_time(detect, image, params_hsv, full_hint))
+            times["baseline_hsv"].append(_time(detect_baseline, image_hsv, params_hsv))
+            times["detect_full_hsv"].append(_time(detect, image_hsv, params_hsv, full_hint))
     out: dict[str, Any] = {"frames": len(frames), "found": found}
     out.update(_summary(times))
     med = out["median_us"]
@@ -190,7 +207,7 @@ def run(quick: bool = False) -> dict[str, Any]:
                 f"range: {'met' if r['ok_full'] else 'not met'}), ROI {m['detect_roi']:.0f} µs "
                 f"({roi_target}{r['speedup_roi_vs_baseline']:.1f}x faster than the baseline), "
                 f"geometry {m['geometry']:.1f} µs, "
-                f"tracker {m['tracker']:.0f} µs per frame; with an HSV range: baseline "
+                f"tracker {m['tracker']:.0f} µs per frame; with an HSV range ({HSV_LOAD} load): baseline "
                 f"{m['baseline_hsv']:.0f} µs, full {m['detect_full_hsv']:.0f} µs "
                 f"(x{r['ratio_full_hsv_vs_baseline_hsv']:.2f}); p90 baseline "
                 f"{r['p90_us']['baseline']:.0f} / full {r['p90_us']['detect_full']:.0f} / ROI "

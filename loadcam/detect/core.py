@@ -617,8 +617,11 @@ def _robust_ellipse(
         cx, cy, rad = circle
         d = np.abs(np.hypot(q[:, 0] - cx, q[:, 1] - cy) - rad)
         near = d < max(1.0, 0.08 * rad)
-        if np.count_nonzero(near) >= 0.97 * len(near):
-            e = cv2.fitEllipseDirect(q[near].astype(np.float32))
+        n_near = np.count_nonzero(near)
+        if n_near >= 0.97 * len(near):
+            # every point near: the integer points themselves (the same fit, without the
+            # float copy: OpenCV converts them alike)
+            e = cv2.fitEllipseDirect(pts if n_near == len(near) else q[near].astype(np.float32))
             (ex, ey), (da, db), angle = e
             if da > 1.0 and db > 1.0 and math.isfinite(ex) and math.isfinite(ey):
                 res = _ellipse_residuals(q, e)

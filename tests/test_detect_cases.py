@@ -474,3 +474,32 @@ def test_whole_arc_is_known_only_when_every_sector_holds_a_point() -> None:
             claimed += 1
             assert _arc_share(pts[keep], (cx, cy)) == 1.0
     assert claimed > 50
+
+
+def _outline(img: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    mask = cv2.inRange(img, (0, 0, 0), (60, 60, 60))
+    c = max(cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)[0], key=len)
+    return c.reshape(-1, 2), cv2.convexHull(c).reshape(-1, 2)
+
+
+def test_tracking_fits_a_clean_view_through_its_whole_outline() -> None:
+    """While tracking, the ellipse through every outline point is the fit when every point
+    is on it: an elongated view keeps its ends, which the acquiring fit (points near the
+    hull's circle first) leaves out; a slit's points are off it and the robust fit runs."""
+    from loadcam.detect.core import _robust_ellipse
+
+    img = ground(30)
+    cv2.ellipse(img, (300, 200), (34, 24), 30.0, 0, 360, DARK, -1, cv2.LINE_AA)
+    pts, hull = _outline(img)
+    tracked = _robust_ellipse(pts, hull, outline_first=True)
+    acquired = _robust_ellipse(pts, hull)
+    assert tracked is not None and acquired is not None
+    assert bool(tracked[4].all())
+    (cx, cy), (da, db), angle = cv2.fitEllipseDirect(pts)
+    assert tracked[:3] == ((cx, cy), (da, db), angle)
+    assert tracked[:2] != acquired[:2]  # the acquiring fit left the ends out
+    assert math.dist(tracked[0], (300, 200)) < 0.1 and math.dist(acquired[0], (300, 200)) < 0.1
+    cv2.line(img, (300, 200), (300, 150), (200, 200, 200), 3)  # a light cord's slit
+    pts, hull = _outline(img)
+    slit = _robust_ellipse(pts, hull, outline_first=True)
+    assert slit is not None and slit[:4] == _robust_ellipse(pts, hull)[:4]

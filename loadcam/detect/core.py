@@ -600,14 +600,20 @@ def _share(keep: np.ndarray) -> float:
 
 
 def _robust_ellipse(
-    pts: np.ndarray, seed: np.ndarray, cut: bool = False
+    pts: np.ndarray, seed: np.ndarray, cut: bool = False, outline_first: bool = False
 ) -> tuple[tuple[float, float], tuple[float, float], float, float, np.ndarray] | None:
     """Fit an ellipse to outline points (N, 2), dropping the points off it (a slit cut by
     a cord, a notch from a highlight, the chord where a leg hides the load, a tail) and
     refitting with a shrinking tolerance. ``seed`` (the hull's vertices, which slits and
-    notches do not reach) gives the first fit. Returns (centre, (axis a, axis b) px, angle
+    notches do not reach) gives the first fit. With ``outline_first`` (tracking) the
+    ellipse through the whole uncut outline is tried before: when every point is an inlier
+    of it (the textbook view) it is the answer. Returns (centre, (axis a, axis b) px, angle
     deg, RMS radial residual of the inliers px, the inlier mask) or None."""
     q = pts.astype(np.float64)
+    if outline_first and not cut:
+        whole = _whole_outline_fit(pts, q)
+        if whole is not None:
+            return whole
     # A circle first (three parameters cannot bend round a chord or a slit the way an
     # ellipse's five can): from the hull's vertices, then the outline's points near it.
     circle = _circle_fit(seed if len(seed) >= 6 else q)
@@ -639,6 +645,23 @@ def _robust_ellipse(
         if other is not None and (fit is None or _share(other[4]) > _share(fit[4])):
             fit = other
     return fit
+
+
+def _whole_outline_fit(
+    pts: np.ndarray, q: np.ndarray
+) -> tuple[tuple[float, float], tuple[float, float], float, float, np.ndarray] | None:
+    """The ellipse through every outline point (integer ``pts``, float ``q``) when every
+    point is an inlier of it, as :func:`_robust_ellipse` returns a fit; else None. It is the
+    clean view's fit whenever every point is also near the hull's circle (most views); an
+    elongated view's ends may be off that circle, and then this fit keeps them."""
+    e = cv2.fitEllipseDirect(pts)
+    got = _ellipse_inliers(q, e)
+    if got is None or np.count_nonzero(got[1]) < len(q):
+        return None
+    res = got[0]
+    (ex, ey), (da, db), angle = e
+    rms = math.sqrt(float(res @ res) / len(res))
+    return (float(ex), float(ey)), (float(da), float(db)), float(angle), rms, got[1]
 
 
 def _ellipse_inliers(q: np.ndarray, fit: Any) -> tuple[np.ndarray, np.ndarray] | None:
@@ -730,7 +753,8 @@ def _score_blob(
     if cut:
         sx, sy = seed[:, 0], seed[:, 1]
         seed = seed[(sx > lo_x) & (sy > lo_y) & (sx < hi_x) & (sy < hi_y)]
-    fit = _robust_ellipse(pts, seed, cut) if len(pts) >= 8 else None
+    tracking = hint is not None and hint.predicted_px is not None
+    fit = _robust_ellipse(pts, seed, cut, tracking) if len(pts) >= 8 else None
     if fit is None:
         factors["shape"] = 0.0
         return None, factors

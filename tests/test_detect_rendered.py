@@ -184,11 +184,12 @@ def _variation(seed: int, index: int, flat: bool = False) -> tuple[Config, Scene
 
 
 def _assert_found_within(seed: int, index: int, deg: float, flat: bool = False) -> None:
-    """Scene ``index`` of tuning seed ``seed`` (>= 70 % of the load in view): found, its
-    direction within ``deg`` of the truth."""
+    """Scene ``index`` of tuning seed ``seed`` (>= 70 % of the load in view but for its
+    cord: 8/284's load is 74 % inside the image and its light cord hides 6 % of it): found,
+    its direction within ``deg`` of the truth."""
     cfg, sc = _variation(seed, index, flat)
     image, truth = render(sc, cfg)
-    assert truth["visible_fraction"] >= 0.7
+    assert truth["visible_fraction"] + truth["cord_hidden_fraction"] >= 0.7
     msg = Tracker(cfg).process(Frame(image, 0, 0, attitude=sc.attitude, gimbal_rad=sc.gimbal_rad))
     assert msg.valid, msg.reason
     assert msg.load_ned_m is not None

@@ -12,7 +12,7 @@ import pytest
 
 from loadcam.benchmarks.accuracy import variation_scene
 from loadcam.config import Config
-from loadcam.render import Scene, render
+from loadcam.render import Scene, render, whole_in_view
 from loadcam.render.mjrender import render_mujoco, unavailable_reason
 from loadcam.track.pipeline import Tracker
 from loadcam.types import Frame
@@ -33,12 +33,45 @@ def test_both_renderers_agree_on_where_the_load_is() -> None:
         theirs, t_mj = render_mujoco(s, cfg)
         assert ours.shape == theirs.shape and theirs.dtype == np.uint8
         assert t_mj["pixel"] == t_ours["pixel"]
-        assert t_mj["visible_fraction"] == pytest.approx(1.0, abs=1e-6)
+        # the whole load in view but for its thin cord, which hides the same share in both
+        assert whole_in_view(t_mj) and whole_in_view(t_ours)
+        assert t_mj["visible_fraction"] == pytest.approx(t_ours["visible_fraction"], abs=0.03)
         for img in (ours, theirs):
             msg = Tracker(cfg).process(Frame(img, 0, 0, attitude=s.attitude))
             assert msg.valid, msg.reason
             err = math.hypot(msg.pixel[0] - t_ours["pixel"][0], msg.pixel[1] - t_ours["pixel"][1])
             assert err < 0.5
+
+
+# The camera 5 cm above and 2 cm beside the attachment point; a load 22 deg off the vertical
+# on the line camera -> attachment point sees its cord end-on (the top end 5 cm from the lens).
+ABOVE = [0.0, 0.02, -0.05]
+END_ON = (0.0, -0.02 / math.hypot(0.02, 0.05), 0.05 / math.hypot(0.02, 0.05))
+
+
+@pytest.mark.parametrize(
+    ("load", "cord_m", "lo", "hi"),
+    [
+        (END_ON, 0.008, 0.0, 0.01),  # the cord's end, a disc wider than the load, over it
+        (END_ON, 0.003, 0.55, 0.75),  # a 3 mm cord's end, a disc narrower than the load
+        ((0.0, 0.0, 1.0), 0.003, 0.9, 0.98),  # a thin cord across the ball
+        ((0.0, 0.0, 1.0), 0.008, 0.84, 0.95),
+    ],
+)
+def test_both_renderers_count_the_cord_alike(
+    load: tuple[float, float, float], cord_m: float, lo: float, hi: float
+) -> None:
+    cfg = Config()
+    cfg = dataclasses.replace(
+        cfg, mount=dataclasses.replace(cfg.mount, camera_from_attachment_m=ABOVE)
+    )
+    s = Scene(load_ned_m=load, cable=True, cable_diameter_m=cord_m)
+    _, ours = render(s, cfg)
+    _, theirs = render_mujoco(s, cfg)
+    for truth in (ours, theirs):
+        assert lo <= truth["visible_fraction"] <= hi
+        assert truth["visible_fraction"] + truth["cord_hidden_fraction"] > 0.999
+    assert theirs["visible_fraction"] == pytest.approx(ours["visible_fraction"], abs=0.04)
 
 
 def test_a_small_mujoco_set_with_every_variation() -> None:
@@ -61,7 +94,7 @@ def test_a_small_mujoco_set_with_every_variation() -> None:
         elif frac == 0.0:
             empty += 1
             false += msg.valid
-        if frac >= 0.999 and msg.valid:
+        if whole_in_view(truth) and msg.valid:
             a, b = np.array(msg.load_ned_m), np.array(truth["load_ned_m"])
             c = float(a @ b / (np.linalg.norm(a) * np.linalg.norm(b)))
             errors.append(math.degrees(math.acos(min(1.0, c))))

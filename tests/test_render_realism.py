@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from loadcam.config import Config
-from loadcam.render import Scene, render
+from loadcam.render import Scene, render, whole_in_view
 from loadcam.render.renderer import blur_from_rate
 from loadcam.track.pipeline import Tracker
 from loadcam.types import Frame
@@ -77,6 +77,42 @@ def test_legs_hide_the_load_and_the_truth_says_so() -> None:
     assert 0.3 < hidden["visible_fraction"] < 0.9
 
 
+# The camera 5 cm above and 2 cm beside the attachment point: a load hanging 22 deg off the
+# vertical on the line camera -> attachment point sees its cord end-on.
+ABOVE = [0.0, 0.02, -0.05]
+END_ON = unit((0.0, -0.02, 0.05))
+RED_CORD = (230, 30, 30)  # R, G, B: nothing else in the scene is red
+
+
+def end_on_scene(load: tuple[float, float, float], cord_m: float) -> tuple[Config, Scene]:
+    cfg = Config()
+    cfg = dataclasses.replace(
+        cfg, mount=dataclasses.replace(cfg.mount, camera_from_attachment_m=ABOVE)
+    )
+    return cfg, Scene(load_ned_m=load, cable=True, cable_diameter_m=cord_m, cable_rgb=RED_CORD)
+
+
+def test_the_cord_hides_what_it_covers_and_the_truth_says_so() -> None:
+    """An 8 mm cord seen end-on, its top end 5 cm from the lens, is a disc wider than the
+    load right over it: nothing of the load is seen. A thin cord across the ball hides a
+    few per cent, and the frame still counts as showing the whole load."""
+    cfg, s = end_on_scene(END_ON, 0.008)
+    img, truth = render(s, cfg)
+    u, v = (round(c) for c in truth["pixel"])
+    b, _, r = img[v - 20 : v + 20, u - 20 : u + 20].reshape(-1, 3).T.astype(int)
+    assert (r - b > 100).all()  # the load's disc is all cord
+    assert truth["visible_fraction"] < 0.01 and truth["cord_hidden_fraction"] > 0.99
+    assert truth["visible"] is False and not whole_in_view(truth)
+    for load, cord_m, most in [((0.0, 0.0, 1.0), 0.003, 0.08), ((0.0, 0.0, 1.0), 0.008, 0.15)]:
+        cfg, s = end_on_scene(load, cord_m)
+        _, truth = render(s, cfg)
+        assert 0.02 < truth["cord_hidden_fraction"] < most
+        assert truth["visible_fraction"] + truth["cord_hidden_fraction"] > 0.999
+        assert whole_in_view(truth)
+        _, bare = render(dataclasses.replace(s, cable=False), cfg)
+        assert bare["visible_fraction"] > 0.999 and bare["cord_hidden_fraction"] == 0.0
+
+
 def test_vignetting_white_balance_and_rate_blur() -> None:
     cfg = config()
     s = Scene(shadows=False, ambient=1.0)
@@ -104,7 +140,7 @@ def test_lens_distortion_end_to_end(k1: float) -> None:
     for load in [(0.3, 0.4, 0.866), (-0.25, 0.2, 0.95), (0.1, -0.4, 0.91), (0.05, 0.0, 1.0)]:
         s = Scene(load_ned_m=unit(load), cable=True, noise_sigma=2.0)
         img, truth = render(s, cfg)
-        assert truth["visible_fraction"] > 0.999
+        assert whole_in_view(truth)
         msg = Tracker(cfg).process(Frame(img, 0, 0, attitude=s.attitude))
         assert msg.valid, msg.reason
         errors.append(math.hypot(*(a - b for a, b in zip(msg.pixel, truth["pixel"]))))

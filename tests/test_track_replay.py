@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from loadcam.bus.topics import decode
+from loadcam.render import whole_in_view
 from loadcam.tools.update_golden import (
     CLOCK_FIELDS,
     RECORDINGS,
@@ -90,7 +91,7 @@ def test_replay_agrees_with_the_truth(folder: Path, replays: dict[str, list[dict
         if frac == 0.0:
             empty += 1
             false += msg["valid"]
-        if frac >= 0.999 and msg["valid"]:
+        if whole_in_view(truth) and msg["valid"]:
             errors.append(_angle_deg(msg["load_ned_m"], truth["load_ned_m"]))
             assert math.dist(msg["pixel"], truth["pixel"]) < 1.0
     med_max, p95_max, recall_min = BOUNDS.get(folder.name, (0.2, 0.6, 0.95))

@@ -15,10 +15,13 @@ any yaw, each gimbal mode in turn (level, servo, fixed), sensor noise and distra
 rendered through the calibrated pinhole camera; the dark ground patches are sized here
 against the load's apparent size seen from the camera (:func:`load_equivalent_disc_m`). Each frame is tracked from scratch (no
 prediction). The swing error is the angle between the estimated and the true cable
-direction, on frames with the whole load in view; it is computed for the pinhole model and
-for the thesis' ``fov_linear`` model (K = FOV / diagonal px, with the FOV of the same lens).
-Recall: share of frames with >= 70 % of the load in view that give a valid estimate. False
-detections: share of frames without the load (moved out of view) that give one.
+direction, on frames with the whole load in view but for its cord
+(:func:`loadcam.render.whole_in_view`); it is computed for the pinhole model and for the
+thesis' ``fov_linear`` model (K = FOV / diagonal px, with the FOV of the same lens).
+Recall: share of frames with >= 70 % of the load in view (the truth's
+``visible_fraction``: in the image and not hidden by a leg, an object or its own cord) that
+give a valid estimate. False detections: share of frames with none of it in view (moved
+out of view, or hidden) that give one.
 Targets: pinhole median <= 0.2°, p95 <= 0.6°; recall >= 99 %; false detections <= 0.5 %.
 """
 
@@ -39,7 +42,7 @@ from loadcam.benchmarks import recordings_root
 from loadcam.capture.files import FolderSource
 from loadcam.config import Config, load_config
 from loadcam.geometry import load_from_swing
-from loadcam.render import Scene, random_patches, random_scene, render
+from loadcam.render import Scene, random_patches, random_scene, render, whole_in_view
 from loadcam.render.scene import flat_ellipses
 from loadcam.schema import Load
 from loadcam.timing import now_ns
@@ -110,7 +113,7 @@ def _score(tally: Tally, msg: Load, truth: dict[str, Any], load_true: Any, model
         elif frac == 0.0:
             tally.empty += 1
             tally.false += bool(msg.valid)
-    if frac >= 0.999 and msg.valid:
+    if whole_in_view(truth) and msg.valid:
         tally.err[model].append(cable_angle_deg(msg.load_ned_m, load_true))
     elif frac >= 0.7 and msg.valid and model == "pinhole":
         tally.partial.append(cable_angle_deg(msg.load_ned_m, load_true))

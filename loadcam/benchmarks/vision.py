@@ -31,7 +31,7 @@ from loadcam.benchmarks.accuracy import LOAD_COLOURS, colour_thresholds
 from loadcam.config import Config
 from loadcam.detect import Hint, detect, detect_baseline, open_mask, threshold
 from loadcam.geometry import Rig, camera_from_config, expected_radius_px, load_from_pixel
-from loadcam.render import random_scene, render
+from loadcam.render import random_scene, render, whole_in_view
 from loadcam.track.pipeline import Tracker
 from loadcam.types import Frame
 
@@ -62,7 +62,7 @@ def _frames(cfg: Config, n: int, seed: int) -> list[tuple[np.ndarray, dict[str, 
     while len(out) < n:
         scene = random_scene(rng, cfg, swing_max_deg=30.0, attitude_max_deg=15.0)
         image, truth = render(scene, cfg)
-        if truth["visible"] and truth.get("visible_fraction", 1.0) >= 0.999:
+        if whole_in_view(truth):
             out.append((image, truth, scene))
     return out
 

@@ -1,6 +1,6 @@
 """Synthetic scenes in correct perspective with ground truth (cv2 is allowed here)."""
 
-from loadcam.render.renderer import camera_cache, render
+from loadcam.render.renderer import camera_cache, render, whole_in_view
 from loadcam.render.scene import (
     GroundPatch,
     Scene,
@@ -21,4 +21,5 @@ __all__ = [
     "random_patches",
     "random_scene",
     "render",
+    "whole_in_view",
 ]

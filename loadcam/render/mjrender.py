@@ -18,8 +18,10 @@ attachment point at the origin (the ground and what lies on it move by ``-vehicl
 A MuJoCo camera looks along its -z with y up: its axes are OpenCV's (x, -y, -z).
 
 Truth: ``pixel`` from :func:`loadcam.geometry.pixel_from_load`; ``visible_fraction`` = the
-load's pixels in MuJoCo's segmentation image (after the same lens remap) over the area of
-its whole projected silhouette.
+share of the load's projected silhouette inside the image times the share of its pixels in
+MuJoCo's segmentation image (after the same lens remap) that the rope and the legs leave,
+as :func:`loadcam.render.render` counts them; ``cord_hidden_fraction`` the share the rope
+alone hides (the segmentation rendered again without it).
 """
 
 from __future__ import annotations
@@ -367,26 +369,31 @@ class MujocoRenderer:
         return r_nc, cam_ned
 
     # ------------------------------------------------------------------ render
+    def _segmentation(self) -> np.ndarray:
+        """The geom ids of the posed scene's pixels (segmentation rendering on)."""
+        self._mj.mj_forward(self.model, self.data)
+        self.renderer.update_scene(self.data, camera="cam")
+        return np.asarray(self.renderer.render()[..., 0]).copy()
+
     def render(self, scene: Scene, cfg: Config) -> tuple[np.ndarray, dict[str, Any]]:
         mj = self._mj
         r_nc, cam_ned = self._pose(scene, cfg)
         mj.mj_forward(self.model, self.data)
         self.renderer.update_scene(self.data, camera="cam")
         rgb = self.renderer.render()
-        # Visibility: the load's pixels with the rope out of the way (ours does not count
-        # the thin rope as hiding the load), over the same with the legs gone too.
-        self._hide("cable")
+        # Visibility: the load's pixels as drawn (rope and legs over it), with the rope out
+        # of the way, and with the legs gone too (the whole load within the image).
         self.renderer.enable_segmentation_rendering()
-        mj.mj_forward(self.model, self.data)
-        self.renderer.update_scene(self.data, camera="cam")
-        seg = self.renderer.render()[..., 0].copy()
-        seg_alone = seg
+        seg = self._segmentation()
+        seg_uncorded = seg
+        if scene.cable:
+            self._hide("cable")
+            seg_uncorded = self._segmentation()
+        seg_alone = seg_uncorded
         if scene.leg_length_m > 0:
             for i in range(N_LEGS):
                 self._hide(f"leg{i}")
-            mj.mj_forward(self.model, self.data)
-            self.renderer.update_scene(self.data, camera="cam")
-            seg_alone = self.renderer.render()[..., 0].copy()
+            seg_alone = self._segmentation()
         self.renderer.disable_segmentation_rendering()
         lens = self.lens
         img = cv2.remap(
@@ -403,6 +410,7 @@ class MujocoRenderer:
             return float(cv2.countNonZero(cv2.remap(mask, lens.map1, lens.map2, cv2.INTER_NEAREST)))
 
         vis, alone = load_pixels(seg), load_pixels(seg_alone)
+        uncorded = load_pixels(seg_uncorded) if seg_uncorded is not seg else vis
         cc = camera_cache(cfg.camera)
         img = sensor(img, scene, cc)
         att = scene.attitude
@@ -411,10 +419,12 @@ class MujocoRenderer:
         centre_cam = (np.array(scene.load_ned_m) - cam_ned) @ r_nc
         size = scene.load_diameter_m or cfg.load.diameter_m
         area, inside = load_silhouette_area_px(cc, centre_cam, size, clip=True)
-        fraction = 0.0
+        fraction = cord_hidden = 0.0
         if area > 0 and alone > 0 and px is not None:
-            fraction = min(1.0, inside / area) * min(1.0, vis / alone)
-        return img, scene_truth(scene, px, fraction)
+            in_image = min(1.0, inside / area)
+            fraction = in_image * min(1.0, vis / alone)
+            cord_hidden = max(0.0, in_image * min(1.0, uncorded / alone) - fraction)
+        return img, scene_truth(scene, px, fraction, cord_hidden)
 
 
 def render_mujoco(scene: Scene, cfg: Config) -> tuple[np.ndarray, dict[str, Any]]:

@@ -19,12 +19,20 @@ How a frame is made:
   ``ray_from_pixel``) is intersected with the sphere (or box); Lambert shading with the sun
   and ambient light; sphere edges anti-aliased by the ray's angular distance to the
   silhouette. Painter's order by distance.
+* **Cable and legs**: cylinders in perspective (:func:`_cylinder_outline`), drawn over the
+  load; the cable's top end is rounded like MuJoCo's capsule, so a cord pointing at the lens
+  shows the disc it would.
 * **Imaging**: exposure gain, motion blur, Gaussian noise, JPEG round trip.
 
 Truth: ``pixel`` is the projection of the load centre (``pixel_from_load``, None behind the
 camera; it may lie outside the image), ``visible_fraction`` the share of the load's
-projected silhouette area that is inside the image and not hidden by a nearer object,
-``visible`` = ``visible_fraction > 0``.
+projected silhouette area that is inside the image and not hidden by anything nearer: an
+object, a leg, or its own cord (a thin cord across the ball hides a few per cent; its top
+end, 2-6 cm from a lens beside the attachment point, is a disc that can hide all of it when
+the load hangs on the line camera -> attachment point). ``cord_hidden_fraction`` is the
+share only the cord hides, so ``visible_fraction + cord_hidden_fraction`` is what was seen
+before the cord counted; :func:`whole_in_view` says whether a frame shows the whole load
+but for its cord. ``visible`` = ``visible_fraction > 0``.
 """
 
 from __future__ import annotations
@@ -53,6 +61,23 @@ _HORIZON = 0.02  # rays closer than this (sin of elevation) to the horizon show 
 # drone outline (body FRD, m): an X quad, 450 mm motor to motor
 _ARM_M = 0.225
 _ARM_HALF_W = 0.012
+
+# Cylinders (the cable, the legs) are clipped this close in front of the lens plane (the
+# variation set's cord starts 1-5 cm in front of it; MuJoCo's near plane is 8 mm: znear
+# 0.004 x the model's extent 2, mjrender._xml).
+_NEAR_M = 0.01
+# Outline points of the cable's rounded end: its chords stay within 0.5 px of the disc an
+# 8 mm cord's end makes 1 cm from the lens (220 px in radius at f = 554 px).
+_ROUND_END_POINTS = 48
+
+# Truth: a frame shows the whole load when this share of its silhouette is in the image and
+# hidden by nothing but its cord (1 less the anti-aliased rim's rounding, as the benchmarks
+# have used since session 1), and at least SEEN_BESIDE_CORD of it is seen: a 2-8 mm cord
+# across the ball hides up to 14 % (our renderer: the variation set's seed 7, median 6 %,
+# max 13.5 %; recorded_frames/red 14.0 %); more is its top end over the load (hard_light
+# #83: 16.7 %, the detected centre 11 px off), an occluder like a leg.
+WHOLE_FRACTION = 0.999
+SEEN_BESIDE_CORD = 0.85
 
 
 @dataclass
@@ -418,8 +443,9 @@ def _cylinder_outline(
     frame, m) of ``radius`` m, in perspective: along the axis, the points ``radius`` to
     either side perpendicular to both the axis and the line of sight, projected through the
     camera model (so its width is true at every depth and the lens distortion bends it).
-    The part nearer than 1 cm to the lens plane is clipped. None when nothing is in front."""
-    near = 0.01
+    The part nearer than ``_NEAR_M`` to the lens plane is clipped. None when nothing is in
+    front."""
+    near = _NEAR_M
     za, zb = float(a_cam[2]), float(b_cam[2])
     if za < near and zb < near:
         return None
@@ -456,15 +482,35 @@ def _draw_cylinder(
     radius: float,
     bgr: tuple[float, float, float],
     coverage: np.ndarray | None = None,
+    *,
+    round_start: bool = False,
 ) -> None:
-    """Fill a cylinder's outline (anti-aliased); also into ``coverage`` (uint8) if given."""
-    outline = _cylinder_outline(cc, a_cam, b_cam, radius)
-    if outline is None:
-        return
+    """Fill a cylinder's outline (anti-aliased); also into ``coverage`` (uint8) if given.
+    ``round_start``: the end at ``a_cam`` is rounded like a capsule's (MuJoCo draws the
+    rope as one), the disc a cord pointing at the lens shows end-on."""
     colour = tuple(float(min(255.0, max(0.0, c))) for c in bgr)
-    _fill(img, outline, colour)
-    if coverage is not None:
-        _fill(coverage, outline, 255)
+    outlines = [_cylinder_outline(cc, a_cam, b_cam, radius)]
+    if round_start:
+        outlines.append(_round_end_outline(cc, a_cam, radius))
+    for outline in outlines:
+        if outline is None:
+            continue
+        _fill(img, outline, colour)
+        if coverage is not None:
+            _fill(coverage, outline, 255)
+
+
+def _round_end_outline(cc: _CamCache, centre_cam: np.ndarray, radius: float) -> np.ndarray | None:
+    """Image outline of a cylinder's rounded end: the silhouette of the ball of its radius
+    at the end; None unless all of it is beyond the near clip of :func:`_cylinder_outline`
+    (nearer, the clipped strip's end stands for it)."""
+    if float(centre_cam[2]) - radius < _NEAR_M:
+        return None
+    rays = silhouette_rays(tuple(centre_cam), radius, _ROUND_END_POINTS)  # type: ignore[arg-type]
+    if rays is None:
+        return None
+    uv, ok = cc.model.pixel_from_ray(np.array(rays))
+    return uv if bool(ok.all()) else None
 
 
 def _cable_ends(pose: _Pose, load: np.ndarray, load_size: float) -> tuple[np.ndarray, np.ndarray]:
@@ -489,6 +535,17 @@ def _leg_segments(scene: Scene) -> list[tuple[np.ndarray, np.ndarray]]:
             foot = np.array([x, y, scene.leg_length_m])
             out.append((nb @ top, nb @ foot))
     return out
+
+
+def _hide(
+    load_vis: np.ndarray | None, load_box: tuple[int, int, int, int] | None, cover: np.ndarray
+) -> None:
+    """Take the image-sized coverage ``cover`` (uint8, 255 = opaque) of something nearer
+    than the load out of the load's coverage ``load_vis`` (its box ``load_box``), in place."""
+    if load_vis is None or load_box is None:
+        return
+    x0, y0, x1, y1 = load_box
+    load_vis *= 1.0 - cover[y0:y1, x0:x1].astype(np.float32) / 255.0
 
 
 # ------------------------------------------------------------------------- render
@@ -618,10 +675,11 @@ def load_silhouette_area_px(
     return area, float(inside)
 
 
-def scene_truth(scene: Scene, px: Any, fraction: float) -> dict[str, Any]:
-    """The truth a rendered frame carries (recording format, docs/design.md): the load
-    centre's pixel (None out of view), its NED position, swing angles and visible fraction.
-    Both renderers write it."""
+def scene_truth(scene: Scene, px: Any, fraction: float, cord_hidden: float) -> dict[str, Any]:
+    """The truth a rendered frame carries (recording format, docs/design.md §4): the load
+    centre's pixel (None out of view), its NED position, swing angles, the visible fraction
+    (the share of its silhouette seen: in the image and hidden by nothing nearer, its own
+    cord included) and the share only the cord hides. Both renderers write it."""
     sw = swing_from_load(scene.load_ned_m)
     return {
         "pixel": None if px is None else [px[0], px[1]],
@@ -629,7 +687,18 @@ def scene_truth(scene: Scene, px: Any, fraction: float) -> dict[str, Any]:
         "swing_rad": [sw[0], sw[1]],
         "visible": fraction > 0.0,
         "visible_fraction": fraction,
+        "cord_hidden_fraction": cord_hidden,
     }
+
+
+def whole_in_view(truth: dict[str, Any]) -> bool:
+    """Whether a frame shows the whole load but for its own cord: all of its silhouette in
+    the image, nothing else over it, and at least ``SEEN_BESIDE_CORD`` of it seen (a thin cord
+    across it, not the cord's end over it). The swing error is measured on these frames.
+    Truth written before the cord counted (no ``cord_hidden_fraction``) reads as 0."""
+    seen = float(truth.get("visible_fraction", 0.0))
+    cord = float(truth.get("cord_hidden_fraction", 0.0))
+    return seen + cord >= WHOLE_FRACTION and seen >= SEEN_BESIDE_CORD
 
 
 def render(scene: Scene, cfg: Config) -> tuple[np.ndarray, dict[str, Any]]:
@@ -707,31 +776,39 @@ def render(scene: Scene, cfg: Config) -> tuple[np.ndarray, dict[str, Any]]:
                 lv *= 1.0 - cov[iy0 - y0 : iy1 - y0, ix0 - x0 : ix1 - x0]
 
     # The cable lies between the camera and the load (the attachment point is above it):
-    # drawn over the load. The legs are nearer still and hide part of the load.
+    # drawn over the load, and it hides what it covers (a thin cord across the ball a few
+    # per cent, its top end seen end-on from beside the attachment point all of it). The
+    # legs are nearer still and hide part of the load.
+    uncovered = load_vis.copy() if load_vis is not None else None  # by all but the cord
     if scene.cable:
         a_cam, b_cam = _cable_ends(pose, load, load_size)
         rgb = scene.cable_rgb or tuple(cfg.load.cable_rgb)
         lit = scene.ambient + (1.0 - scene.ambient) * 0.8
         bgr = (rgb[2] * lit, rgb[1] * lit, rgb[0] * lit)
         diameter = scene.cable_diameter_m or cfg.load.cable_diameter_m
-        _draw_cylinder(img, cc, a_cam, b_cam, 0.5 * diameter, bgr)
+        cord = np.zeros((h, w), np.uint8)
+        _draw_cylinder(img, cc, a_cam, b_cam, 0.5 * diameter, bgr, cord, round_start=True)
+        _hide(load_vis, load_box, cord)
     legs = _leg_segments(scene)
     if legs:
         hidden = np.zeros((h, w), np.uint8)
         for top, foot in legs:
             leg = (float(scene.leg_bgr[0]), float(scene.leg_bgr[1]), float(scene.leg_bgr[2]))
             _draw_cylinder(img, cc, pose.to_cam(top), pose.to_cam(foot), 0.008, leg, hidden)
-        if load_vis is not None and load_box is not None:
-            lx0, ly0, lx1, ly1 = load_box
-            load_vis *= 1.0 - hidden[ly0:ly1, lx0:lx1].astype(np.float32) / 255.0
+        _hide(load_vis, load_box, hidden)
+        _hide(uncovered, load_box, hidden)
     img = sensor(img, scene, cc)
 
     px = pixel_from_load(scene.load_ned_m, Rig.from_config(cfg, model), att, g)
     vis_sum = float(load_vis.sum()) if load_vis is not None else 0.0
+    uncovered_sum = float(uncovered.sum()) if uncovered is not None else 0.0
     if load_area <= 0.0:
-        load_area = vis_sum
-    fraction = min(1.0, vis_sum / load_area) if load_area > 0 and px is not None else 0.0
-    return img, scene_truth(scene, px, fraction)
+        load_area = uncovered_sum
+    fraction = cord_share = 0.0
+    if load_area > 0 and px is not None:
+        fraction = min(1.0, vis_sum / load_area)
+        cord_share = max(0.0, min(1.0, uncovered_sum / load_area) - fraction)
+    return img, scene_truth(scene, px, fraction, cord_share)
 
 
 __all__ = [
@@ -741,4 +818,5 @@ __all__ = [
     "render",
     "scene_truth",
     "sensor",
+    "whole_in_view",
 ]

@@ -45,6 +45,11 @@ load:
   diameter_m: 0.1
   mass_kg: 0.126
   shape: sphere
+  cable_diameter_m: 0.003
+  cable_rgb:
+  - 40
+  - 40
+  - 40
 detect:
   hsv_lo:
   - 0
@@ -60,7 +65,8 @@ detect:
   erode_iterations: 1
   dilate_iterations: 1
   min_circularity: 0.55
-  min_solidity: 0.8
+  min_solidity: 0.6
+  min_fill: 0.66
   size_gate: 2.0
   roi: true
   roi_scale: 3.0
@@ -69,9 +75,15 @@ detect:
   sphere_correction: true
   min_axis_ratio: 0.6
   max_ellipse_residual_px: 1.0
+  max_outline_mismatch: 0.35
+  min_shading: 0.01
   edge_fit: true
   merged_fit: true
   coarse: true
+  adaptive: false
+  v_floor_contrast: 1.6
+  v_ceiling_contrast: 0.6
+  min_score: 0.3
 control:
   rate_hz: 100.0
   max_angle_deg: 30.0
@@ -81,9 +93,9 @@ control:
   max_throttle_us: 1900.0
   mass_kg: 0.84
   rcmap: AETR
-  kp_xy_per_s2: 1.5
+  kp_xy_per_s2: 2.0
   ki_xy_per_s3: 0.15
-  kd_xy_per_s: 2.0
+  kd_xy_per_s: 2.5
   kp_z_per_s2: 2.0
   ki_z_per_s3: 0.4
   kd_z_per_s: 2.5
@@ -98,7 +110,7 @@ control:
   max_throttle_rate_us_s: 800.0
   max_climb_m_s: 1.0
   max_descent_m_s: 0.7
-  swing_gain: 1.5
+  swing_gain: 2.0
   swing_rate_gain_s: null
   swing_filter_s: 0.1
   swing_max_offset_m: null
@@ -107,7 +119,22 @@ control:
   swing_meas_noise_rad: 0.02
   swing_process_noise: 2.0
   swing_gate_sigma: 6.0
+  swing_law: accel
+  swing_damping_ratio: 0.3
+  swing_accel_scale: 1.0
+  swing_lead_s: 0.1
+  fc_attitude_omega_rad_s: null
+  fc_attitude_damping: 0.25
+  fc_attitude_delay_s: 0.0
+  attitude_mismatch_m_s2: 1.5
+  attitude_mismatch_s: 1.0
+  swing_reference: absolute
+  swing_shaper: zvd
+  swing_shaper_min_cable_m: 1.0
+  adapt_cable: false
+  cable_warn_fraction: 0.1
   load_timeout_s: null
+  load_stream_timeout_s: null
   pose_source: bus
   pose_timeout_s: 0.2
   pose_jump_m: 0.5
@@ -116,6 +143,7 @@ control:
   manual_source: rc
   manual_timeout_s: 0.5
   stick_deadband_us: 100.0
+  rc_echo_s: 0.1
   mode_channel: 0
   mode_channel_modes:
   - manual
@@ -124,13 +152,14 @@ control:
   arm_channel: 5
   arm_us: 1800.0
   disarm_us: 1000.0
-  arm_confirm_s: 2.0
+  arm_confirm_s: 3.0
   initial_mode: position_hold
   traj_lead_in_s: 3.0
   state_hz: 20.0
 capture:
   reconnect_min_s: 0.5
   reconnect_max_s: 5.0
+  first_frame_timeout_s: 10.0
 bus:
   mode: peer
   listen:
@@ -141,6 +170,9 @@ bus:
   zenoh_config: ''
   preview_hz: 2.0
   status_hz: 2.0
+  command_rate_hz: 20.0
+  command_burst: 200
+  max_message_bytes: 65536
 fc:
   url: sim
   timeout_s: 0.1
@@ -150,6 +182,7 @@ fc:
   reconnect_max_s: 2.0
   down_after: 3
   max_payload: 4096
+  sim_serial_rate_hz: 1000.0
 blackbox:
   dir: logs
   max_bytes: 50000000
@@ -158,6 +191,7 @@ blackbox:
   keep_files: 20
 sim:
   physics_hz: 500.0
+  cable_length_m: null
   start_ned_m:
   - 0.0
   - 0.0
@@ -181,12 +215,37 @@ sim:
   gust_tau_s: 2.0
   pose_rate_hz: 100.0
   pose_noise_m: 0.002
+  pose_vel_noise_m_s: 0.0
   attitude_noise_deg: 0.1
+  fc_horizon_error_deg:
+  - 0.0
+  - 0.0
   truth_rate_hz: 100.0
   jpeg_quality: 90
   seed: 1
+  sitl_rt_priority: 20
+  airframe:
+    inertia_kg_m2:
+    - 0.006
+    - 0.006
+    - 0.011
+    arm_length_m: 0.225
+    thrust_curve_expo: 0.7
+    yaw_torque_per_thrust_m: 0.016
+    rate_damping_n_m_s: 0.0
+    roll_pitch_rate_deg_s: 200.0
+    pid_profile: quad450
 security:
   keys_dir: ''
   ground_listen: tls/0.0.0.0:7448
   ground_user: ground
   mtls: true
+estimate:
+  model: ''
+  max_error_rad: 0.1
+  physics: true
+  physics_error_rate_rad_s: null
+  online: true
+  forget_s: 300.0
+  accel_filter_s: 0.0
+  extrapolation_margin: 0.25

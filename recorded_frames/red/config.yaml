@@ -75,9 +75,14 @@ detect:
   sphere_correction: true
   min_axis_ratio: 0.6
   max_ellipse_residual_px: 1.0
+  max_outline_mismatch: 0.35
+  min_shading: 0.01
   edge_fit: true
   merged_fit: true
   coarse: true
+  adaptive: false
+  v_floor_contrast: 1.6
+  v_ceiling_contrast: 0.6
   min_score: 0.3
 control:
   rate_hz: 100.0
@@ -88,9 +93,9 @@ control:
   max_throttle_us: 1900.0
   mass_kg: 0.84
   rcmap: AETR
-  kp_xy_per_s2: 1.5
+  kp_xy_per_s2: 2.0
   ki_xy_per_s3: 0.15
-  kd_xy_per_s: 2.0
+  kd_xy_per_s: 2.5
   kp_z_per_s2: 2.0
   ki_z_per_s3: 0.4
   kd_z_per_s: 2.5
@@ -114,6 +119,20 @@ control:
   swing_meas_noise_rad: 0.02
   swing_process_noise: 2.0
   swing_gate_sigma: 6.0
+  swing_law: accel
+  swing_damping_ratio: 0.3
+  swing_accel_scale: 1.0
+  swing_lead_s: 0.1
+  fc_attitude_omega_rad_s: null
+  fc_attitude_damping: 0.25
+  fc_attitude_delay_s: 0.0
+  attitude_mismatch_m_s2: 1.5
+  attitude_mismatch_s: 1.0
+  swing_reference: absolute
+  swing_shaper: zvd
+  swing_shaper_min_cable_m: 1.0
+  adapt_cable: false
+  cable_warn_fraction: 0.1
   load_timeout_s: null
   load_stream_timeout_s: null
   pose_source: bus
@@ -140,6 +159,7 @@ control:
 capture:
   reconnect_min_s: 0.5
   reconnect_max_s: 5.0
+  first_frame_timeout_s: 10.0
 bus:
   mode: peer
   listen:
@@ -162,6 +182,7 @@ fc:
   reconnect_max_s: 2.0
   down_after: 3
   max_payload: 4096
+  sim_serial_rate_hz: 1000.0
 blackbox:
   dir: logs
   max_bytes: 50000000
@@ -170,6 +191,7 @@ blackbox:
   keep_files: 20
 sim:
   physics_hz: 500.0
+  cable_length_m: null
   start_ned_m:
   - 0.0
   - 0.0
@@ -193,12 +215,37 @@ sim:
   gust_tau_s: 2.0
   pose_rate_hz: 100.0
   pose_noise_m: 0.002
+  pose_vel_noise_m_s: 0.0
   attitude_noise_deg: 0.1
+  fc_horizon_error_deg:
+  - 0.0
+  - 0.0
   truth_rate_hz: 100.0
   jpeg_quality: 90
   seed: 1
+  sitl_rt_priority: 20
+  airframe:
+    inertia_kg_m2:
+    - 0.006
+    - 0.006
+    - 0.011
+    arm_length_m: 0.225
+    thrust_curve_expo: 0.7
+    yaw_torque_per_thrust_m: 0.016
+    rate_damping_n_m_s: 0.0
+    roll_pitch_rate_deg_s: 200.0
+    pid_profile: quad450
 security:
   keys_dir: ''
   ground_listen: tls/0.0.0.0:7448
   ground_user: ground
   mtls: true
+estimate:
+  model: ''
+  max_error_rad: 0.1
+  physics: true
+  physics_error_rate_rad_s: null
+  online: true
+  forget_s: 300.0
+  accel_filter_s: 0.0
+  extrapolation_margin: 0.25

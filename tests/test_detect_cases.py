@@ -503,3 +503,19 @@ def test_tracking_fits_a_clean_view_through_its_whole_outline() -> None:
     pts, hull = _outline(img)
     slit = _robust_ellipse(pts, hull, outline_first=True)
     assert slit is not None and slit[:4] == _robust_ellipse(pts, hull)[:4]
+
+
+def test_the_region_moments_give_the_binary_centroid_bit_for_bit() -> None:
+    from loadcam.detect.core import _region_moments
+
+    rng = np.random.default_rng(31)
+    for _ in range(300):
+        h, w = int(rng.integers(5, 300)), int(rng.integers(5, 300))
+        patch = np.zeros((h, w), np.uint8)
+        centre = (int(rng.integers(0, w)), int(rng.integers(0, h)))
+        axes = (int(rng.integers(1, 150)), int(rng.integers(1, 150)))
+        cv2.ellipse(patch, centre, axes, float(rng.uniform(0, 180)), 0, 360, 255, -1)
+        patch[rng.uniform(size=(h, w)) < 0.05] = 255
+        want, got = cv2.moments(patch, binaryImage=True), _region_moments(patch)
+        assert got["m10"] / got["m00"] == want["m10"] / want["m00"]
+        assert got["m01"] / got["m00"] == want["m01"] / want["m00"]

@@ -202,12 +202,20 @@ def open_mask(mask: np.ndarray, params: DetectConfig) -> np.ndarray:
     return mask
 
 
+def _region_moments(patch: np.ndarray) -> dict[str, float]:
+    """Image moments of a 0/255 region: 255 x the binary ones, so the centroid m10/m00,
+    m01/m00 is the binary one, bit for bit (integer sums, exact in doubles, of the same
+    ratio), in a third of the time (OpenCV's grey moments are vectorised, its binary ones
+    are not: ~8 against ~20 us for a load's 66 x 65 patch)."""
+    return cv2.moments(patch)
+
+
 def _blob_moments(contour: np.ndarray, x: int, y: int, w: int, h: int) -> dict[str, float]:
     """Image moments of the contour's filled region (holes such as a highlight filled), in
-    the coordinates of the bounding box (x, y, w, h)."""
+    the coordinates of the bounding box (x, y, w, h); see :func:`_region_moments`."""
     patch = np.zeros((h, w), np.uint8)
     cv2.drawContours(patch, [contour], 0, 255, thickness=cv2.FILLED, offset=(-x, -y))
-    return cv2.moments(patch, binaryImage=True)
+    return _region_moments(patch)
 
 
 def _axis_ratio(m: dict[str, float]) -> float:
@@ -846,7 +854,7 @@ def _score_blob(
         bx, by = x - x0, y - y0  # the blob's box in the window
         if filled is not None and mx0 <= bx and my0 <= by and bx + w <= mx1 and by + h <= my1:
             # the whole blob is already drawn, filled, in the ellipse's box: its moments
-            m = cv2.moments(filled, binaryImage=True)
+            m = _region_moments(filled)
             ox, oy = x0 + mx0, y0 + my0
         else:
             m = _blob_moments(contour, x, y, w, h)

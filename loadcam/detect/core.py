@@ -19,7 +19,10 @@ pulled into the image.
 
 While tracking (``Hint.predicted_px``) only a window around the prediction is searched
 (side ``roi_scale`` × the expected diameter, clipped to the image); when nothing is found
-there the whole frame is searched. Every miss carries a reason (``MISS_REASONS``).
+there the whole frame is searched. A lone blob in a tight window hugging the prediction is
+that window's answer for a fraction of its pixels (``_tight_search``), and a clean view is
+fitted through its whole outline (``_whole_outline_fit``). Every miss carries a reason
+(``MISS_REASONS``).
 """
 
 from __future__ import annotations

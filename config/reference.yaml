@@ -52,6 +52,7 @@ detect:
   max_ellipse_residual_px: 1.0  # [0.0..100.0] soft gate on the RMS distance of the outline's inliers from the robustly fitted ellipse, px; 0 disables
   max_outline_mismatch: 0.35  # [0.0..2.0] soft gate on how far the fitted ellipse's shape (axis ratio and direction) is from the outline a sphere projects to at that pixel (0 = same, 0.31 = a circle against a 0.75 ellipse, 0.45 against a 0.6 one); needs the tracker's geometry; 0 disables
   min_shading: 0.01  # [0.0..1.0] soft gate on the load's shading while acquiring: the spread of V a lit sphere's normals explain across the inner 70 % of the blob, over its mean V (a sphere 0.007-0.3, a flat patch of the same outline about 0.01); 0.04 is needed when the outline is off the sphere's; needs the tracker's geometry; 0 disables (for a flat printed target)
+  min_cord_across: 0.1  # [0.0..1.0] soft gate while acquiring, when load.cable_rgb is outside the HSV range (a light cord on a dark load, a dark one on a coloured load): the share of the cord's image over the blob, from the load's top to its rim, that is out of the range (the slit the cord cuts; a flat patch has none there); needs the tracker's geometry; 0 disables
   edge_fit: true  # a blob cut by the image edge: centre from the ellipse fitted to its uncut outline
   merged_fit: true  # a blob too big or not round: look for the load's rim in its outline (merged with a patch)
   coarse: true  # full-frame search: find candidate regions on a half-size image first

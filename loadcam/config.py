@@ -212,6 +212,15 @@ class DetectConfig:
         "a flat patch of the same outline about 0.01); 0.04 is needed when the outline is off "
         "the sphere's; needs the tracker's geometry; 0 disables (for a flat printed target)",
     )
+    min_cord_across: float = key(
+        0.1,
+        lo=0.0,
+        hi=1.0,
+        doc="soft gate while acquiring, when load.cable_rgb is outside the HSV range (a light "
+        "cord on a dark load, a dark one on a coloured load): the share of the cord's image "
+        "over the blob, from the load's top to its rim, that is out of the range (the slit "
+        "the cord cuts; a flat patch has none there); needs the tracker's geometry; 0 disables",
+    )
     edge_fit: bool = key(
         True,
         doc="a blob cut by the image edge: centre from the ellipse fitted to its uncut outline",

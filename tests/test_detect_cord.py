@@ -37,9 +37,11 @@ def _frame(image: np.ndarray, sc: Scene) -> Frame:
 # (7/249, shading 0.013, where the outline cannot be checked; another blob, rejected by
 # its shape, is then the closest to passing, so the miss is explained by that one); two
 # whose outline is a little off the sphere's, with shading 0.031 and 0.050 (8/479, 10/388:
-# the off outline's raise counts twice without a cord).
+# the off outline's raise counts twice without a cord). Since session 5 10/388's light also
+# falls off towards its centre (sphere term -0.20), which takes its score to 0, so another
+# blob is the closest to passing and explains the miss.
 @pytest.mark.parametrize(
-    "seed,index,closest", [(8, 559, True), (7, 249, False), (8, 479, True), (10, 388, True)]
+    "seed,index,closest", [(8, 559, True), (7, 249, False), (8, 479, True), (10, 388, False)]
 )
 def test_a_flat_patch_with_no_cord_into_it_is_no_load(seed: int, index: int, closest: bool) -> None:
     cfg, sc = _scene(seed, index)

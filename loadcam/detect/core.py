@@ -31,7 +31,7 @@ import dataclasses
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import cv2
 import numpy as np
@@ -64,6 +64,8 @@ FACTORS = (
     "distance",
     "outline",
     "shading",
+    "sphere",
+    "cord_across",
     "shape",
 )
 
@@ -85,6 +87,9 @@ class Hint:
     # cord_at(u, v, reach_px): the cord's image (N x 3: u, v, width px) from a load seen at
     # (u, v) towards the attachment point, out to about reach_px (:func:`cord_seen`).
     cord_at: Callable[[float, float, float], np.ndarray | None] | None = None
+    # the cord's colour (B, G, R; ``load.cable_rgb``), for the cord-across gate
+    # (``detect.min_cord_across``); None if unknown.
+    cord_bgr: tuple[int, int, int] | None = None
 
 
 @dataclass(frozen=True)
@@ -454,6 +459,8 @@ GATES: dict[str, tuple[str, str, int]] = {
     "fit": ("inliers_raw", "", +1),
     "outline": ("outline_raw", "max_outline_mismatch", -1),
     "shading": ("shading_raw", "min_shading", +1),
+    "sphere": ("sphere_raw", "", +1),
+    "cord_across": ("cord_across_raw", "min_cord_across", +1),
 }
 
 
@@ -955,18 +962,27 @@ def _outline_gate(cand: Candidate, params: DetectConfig, hint: Hint | None) -> C
     return dataclasses.replace(cand, score=cand.score * f, factors=factors)
 
 
+class Shading(NamedTuple):
+    """A candidate's light (:func:`sphere_shading`)."""
+
+    spread: float  # std of the fitted b x + c y + d z over the mean V
+    sphere: float  # d over the mean V: the light growing towards the disc's centre
+    hidden: float  # the share of the inner disc out of the HSV range (a highlight, a cord)
+
+
 def sphere_shading(
     image_bgr: np.ndarray,
     params: DetectConfig,
     centre: tuple[float, float],
     factors: dict[str, float],
-) -> float | None:
+) -> Shading | None:
     """How much a candidate's brightness varies the way a lit sphere's does: the value V
     (max of B, G, R) of its pixels inside the HSV range and below saturation, within
     ``_SHADE_R`` of its fitted ellipse (clear of the rim, where the ground blends in), fitted
     by least squares to a + b x + c y + d sqrt(1 - x^2 - y^2) (x, y across the ellipse: the
     normal of a sphere seen through it); returns the spread (standard deviation) of the
-    fitted b x + c y + d z over the mean V. A sphere under the sun and the sky shows the
+    fitted b x + c y + d z over the mean V (:class:`Shading`, with the sphere term and the
+    share of the disc out of the range). A sphere under the sun and the sky shows the
     sun's share of its light across its disc (0.03-0.3 on the tuning seeds); a flat patch of
     the same outline is even but for vignetting, noise and the odd shadow (median 0.01).
     None when the candidate has no fitted ellipse, too few pixels, or clipped ones (a
@@ -1004,7 +1020,9 @@ def sphere_shading(
     mean = float(val.mean())
     if mean <= 1.0:
         return None
-    return float((design[:, 1:] @ coef[1:]).std()) / mean
+    spread = float((design[:, 1:] @ coef[1:]).std()) / mean
+    hidden = 1.0 - np.count_nonzero(inside) / max(int(np.count_nonzero(disc)), 1)
+    return Shading(spread, float(coef[3]) / mean, hidden)
 
 
 # The cord's evidence (:func:`cord_seen`): sampled from _CORD_REACH[0] to [1] x the radius
@@ -1016,15 +1034,21 @@ _CORD_REACH = (1.3, 4.0)
 _CORD_MAX_WIDTH = 1.5
 _CORD_STEP_PX = 2.0
 _CORD_CONTRAST = 6.0
+# The exposures (x the configured colour) at which the cord may be seen: auto-exposure and
+# vignetting (0.6-1.5 and up to 0.4 darker at the corners in the bench), with room to spare.
+_CORD_GAIN = (0.5, 2.0)
+# A cord is sure to stand out from a ground this many grey levels beyond every grey it can
+# have (the tuning seeds 7-8, main e8bc28b: where both sides were >= 10 beyond, the cord
+# was seen for 560 of 564 loads found and for none of 33 flat patches).
+_VISIBLE_MARGIN = 20.0
 
 
-def cord_seen(
+def _cord_bands(
     image_bgr: np.ndarray, cord: np.ndarray, centre: tuple[float, float], radius: float
-) -> float | None:
-    """The share of the points along the cord's predicted image (``Hint.cord_at``) where a
-    thin line of the cord's width stands out from the ground on both sides (lighter or
-    darker, whichever more points show): a load hangs on its cord, a flat patch on the
-    ground has none running into it. None when too little of the cord is in the image."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Every ``_CORD_STEP_PX`` along the cord's predicted image (``Hint.cord_at``), from
+    ``_CORD_REACH[0]`` to ``[1]`` x the radius: the mean grey across its middle half and the
+    grey 2 px beyond its edges on either side. None when too little of it is in the image."""
     h, w = image_bgr.shape[:2]
     d = np.hypot(cord[:, 0] - centre[0], cord[:, 1] - centre[1])
     sel = (d >= _CORD_REACH[0] * radius) & (d <= _CORD_REACH[1] * radius)
@@ -1064,10 +1088,49 @@ def cord_seen(
         return np.asarray(got.reshape(3, -1).mean(axis=0))
 
     line = (band(-0.25 * width) + band(0.0 * width) + band(0.25 * width)) / 3.0
-    d1, d2 = line - band(side), line - band(-side)
+    return line, band(side), band(-side)
+
+
+def cord_seen(
+    image_bgr: np.ndarray, cord: np.ndarray, centre: tuple[float, float], radius: float
+) -> float | None:
+    """The share of the points along the cord's predicted image (``Hint.cord_at``) where a
+    thin line of the cord's width stands out from the ground on both sides (lighter or
+    darker, whichever more points show): a load hangs on its cord, a flat patch on the
+    ground has none running into it. None when too little of the cord is in the image."""
+    bands = _cord_bands(image_bgr, cord, centre, radius)
+    if bands is None:
+        return None
+    line, side_a, side_b = bands
+    d1, d2 = line - side_a, line - side_b
     lighter = np.count_nonzero((d1 > _CORD_CONTRAST) & (d2 > _CORD_CONTRAST))
     darker = np.count_nonzero((d1 < -_CORD_CONTRAST) & (d2 < -_CORD_CONTRAST))
-    return max(lighter, darker) / len(at)
+    return max(lighter, darker) / len(line)
+
+
+def cord_visible(
+    image_bgr: np.ndarray,
+    cord: np.ndarray,
+    centre: tuple[float, float],
+    radius: float,
+    cord_bgr: tuple[int, int, int],
+) -> float | None:
+    """The share of the points along the cord's predicted image (as :func:`cord_seen`)
+    where the ground on both sides is more than ``_VISIBLE_MARGIN`` grey levels from any
+    grey the cord can have (its colour at ``_CORD_GAIN[0]`` to ``[1]`` x): there a hanging
+    load's cord must stand out. None when too little of the cord is in the image."""
+    bands = _cord_bands(image_bgr, cord, centre, radius)
+    if bands is None:
+        return None
+    b, g, r = cord_bgr
+    grey = 0.114 * b + 0.587 * g + 0.299 * r  # as cv2.COLOR_BGR2GRAY
+    lo, hi = _CORD_GAIN[0] * grey, min(255.0, _CORD_GAIN[1] * grey)
+    _, side_a, side_b = bands
+
+    def apart(side: np.ndarray) -> np.ndarray:
+        return (side < lo - _VISIBLE_MARGIN) | (side > hi + _VISIBLE_MARGIN)
+
+    return float(np.mean(apart(side_a) & apart(side_b)))
 
 
 # On the tuning seeds (7, 10, 11; 1500 scenes, our renderer with flat ellipses) the loads'
@@ -1098,25 +1161,55 @@ _CORD_SEEN, _W_CORD = 0.45, 0.05
 _NO_CORD_SHADING = 0.02
 _CORD_RELIEF = 0.5
 _NO_CORD_RAISE = 1.0
+# A cord that is not seen where the ground beside at least _CORD_VISIBLE of its path is sure
+# to show it (:func:`cord_visible`) is missing: strong evidence of a flat patch (the tuning
+# seeds 7-8: 4 of 564 loads found, all of 33 flat patches). The candidate then needs the
+# shading of an off outline.
+_CORD_VISIBLE = 0.5
+_MISSING_CORD_SHADING = _OFF_SHADING
+# The sphere term (:func:`sphere_shading`): a sphere under the sun and the sky, seen from
+# above, is lit most where it faces up, towards the camera: its light grows towards the
+# disc's centre (d > 0), which a flat patch's need not (a shadow's edge or vignetting across
+# it is a slope). Judged only when no cord is seen, for a dark load (its range ends at
+# V <= _DARK_V_MAX, far below saturation: a bright load's lit centre clips, which bends the
+# fit) whose inner disc is clear (under _MAX_HIDDEN of it out of the range: a glossy load's
+# highlight, a light cord or a leg there take out the pixels the fit needs; seeds 13/61 and
+# 18/652, glossy black loads with 4.5 and 26 % hidden, had terms of -0.04 and -0.01). On the
+# tuning seeds 7-8 (main e8bc28b) the black loads' term was positive for 35 of the 35 whose
+# cord was not seen (and 153 of 155 whose cord was), the flat patches' for 24 of 57.
+_DARK_V_MAX = 128
+_MAX_HIDDEN = 0.02
+_MIN_SPHERE, _W_SPHERE = 0.0, 0.01
 
 
 def _cord_unseen(
     cand: Candidate, image_bgr: np.ndarray, hint: Hint, factors: dict[str, float]
-) -> float:
-    """1 when no cord is seen running into the candidate (or none can be checked), 0 when
-    it is (soft, :func:`cord_seen` against ``_CORD_SEEN``); records it (``cord_unseen``)
-    and the share of the cord's points seen (``cord_raw``) in ``factors``."""
+) -> tuple[float, float]:
+    """(unseen, visible): unseen is 1 when no cord is seen running into the candidate (or
+    none can be checked), 0 when it is (soft, :func:`cord_seen` against ``_CORD_SEEN``);
+    visible is 1 when the ground beside the cord's path is sure to show a cord of
+    ``Hint.cord_bgr`` (soft, :func:`cord_visible` against ``_CORD_VISIBLE``), else 0.
+    Records them (``cord_unseen``, ``cord_visible``) and the raw shares (``cord_raw``,
+    ``cord_visible_raw``) in ``factors``."""
     if hint.cord_at is None:
-        return 0.0  # no geometry for the cord: no evidence either way
+        return 0.0, 0.0  # no geometry for the cord: no evidence either way
     radius = 0.5 * (factors["ellipse_a_px"] + factors["ellipse_b_px"])
     cord = hint.cord_at(cand.pixel[0], cand.pixel[1], (_CORD_REACH[1] + 0.5) * radius)
     seen = None if cord is None else cord_seen(image_bgr, cord, cand.pixel, radius)
-    unseen = 1.0
-    if seen is not None:
+    unseen = visible = 0.0
+    if seen is None:
+        unseen = 1.0
+    else:
         factors["cord_raw"] = seen
         unseen = 1.0 - _logistic((seen - _CORD_SEEN) / _W_CORD)
+        if cord is not None and hint.cord_bgr is not None and unseen > 0.5:
+            ground = cord_visible(image_bgr, cord, cand.pixel, radius, hint.cord_bgr)
+            if ground is not None:
+                factors["cord_visible_raw"] = ground
+                visible = _logistic((ground - _CORD_VISIBLE) / _W_CORD)
     factors["cord_unseen"] = unseen
-    return unseen
+    factors["cord_visible"] = visible
+    return unseen, visible
 
 
 def _shading_known(params: DetectConfig, hint: Hint | None) -> bool:
@@ -1148,27 +1241,176 @@ def _shading_gate(
     if "ellipse_a_px" not in factors:  # a rim found in a merged blob: a circle
         r = math.sqrt(cand.area_px / math.pi)
         factors.update(ellipse_a_px=r, ellipse_b_px=r, ellipse_angle_deg=0.0)
-    shade = sphere_shading(image_bgr, params, cand.pixel, factors)
-    if shade is None:
+    got = sphere_shading(image_bgr, params, cand.pixel, factors)
+    if got is None:
         return cand
+    shade, sphere, hidden = got
+    judged = params.hsv_hi[2] <= _DARK_V_MAX and hidden < _MAX_HIDDEN
+    dim_centre = judged and sphere < _MIN_SPHERE + 4 * _W_SPHERE
     need = params.min_shading
     if strict:  # a rim found in a merged blob: half a circle is a weaker hypothesis
         need = max(need, _OFF_SHADING)
     elif "outline_raw" in factors:
         off = _logistic((factors["outline_raw"] - OFF_OUTLINE) / _W_OFF_OUTLINE)
         need += off * max(0.0, _OFF_SHADING - need)
-    # with no cord seen: at least _NO_CORD_SHADING, and an off outline's raise again
+    # with no cord seen: at least _NO_CORD_SHADING, and an off outline's raise again; at
+    # least _MISSING_CORD_SHADING where the ground would show the cord
     raised = 0.0 if strict else need - params.min_shading
     alone = max(need, _NO_CORD_SHADING) + _NO_CORD_RAISE * raised
-    if hint is not None and shade < alone + 4 * _W_SHADING:
-        unseen = _cord_unseen(cand, image_bgr, hint, factors)
+    missing = max(alone, _MISSING_CORD_SHADING)
+    unseen = 0.0
+    if hint is not None and (shade < missing + 4 * _W_SHADING or dim_centre):
+        unseen, visible = _cord_unseen(cand, image_bgr, hint, factors)
+        alone += visible * (missing - alone)
         need = unseen * alone + (1.0 - unseen) * need * _CORD_RELIEF
     f = _logistic((shade - need) / _W_SHADING)
     factors["shading_raw"] = shade
     factors["shading_need"] = need
     factors["shading"] = f
+    if judged:  # without a cord seen, a dark load's centre must be lit as a sphere's is
+        factors["sphere_raw"] = sphere
+        factors["sphere"] = 1.0 - unseen * _logistic((_MIN_SPHERE - sphere) / _W_SPHERE)
+        f *= factors["sphere"]
     factors["score"] = cand.score * f
     return dataclasses.replace(cand, score=cand.score * f, factors=factors)
+
+
+# The cord across the load (:func:`cord_across`). The cord is tied to the load's top, which
+# a camera above sees inside the disc, so its image runs from there across the load to the
+# rim. Where its colour is outside the load's HSV range at every exposure from _CORD_GAIN[0]
+# to [1] x (a light cord on a black load, a dark one on a coloured load) it shows there as a
+# line out of the range or of another grey than the load beside it; a flat patch of the
+# load's colour has none. The stretch is sampled every pixel from the top until it leaves
+# _ACROSS_REACH of the fitted ellipse (clear of the rim, where the ground blends in). A
+# sample sees the cord when a pixel across its middle half is out of the range, or its grey
+# differs from the grey _CORD_SIDE_PX beyond its edges on both sides by more than
+# _CORD_CONTRAST the same way (a thin cord blends with a coloured load in the pixels). The
+# path is searched _ACROSS_SHIFT x the radius to either side (the candidate's centre may be
+# off by a few pixels: a shadow joining the blob, the lens). No evidence (None) with fewer
+# than _ACROSS_MIN_PX samples in the image.
+_ACROSS_REACH = 0.85
+_ACROSS_MIN_PX = 5
+_ACROSS_SHIFT = 0.15
+_CORD_SIDE_PX = 2.0
+_W_ACROSS = 0.03
+
+
+def cord_contrasts(params: DetectConfig, cord_bgr: tuple[int, int, int] | None) -> bool:
+    """Whether a cord of colour ``cord_bgr`` is outside the HSV range at every exposure
+    from ``_CORD_GAIN[0]`` to ``[1]`` x (checked at five gains), so it must show across
+    the load."""
+    if cord_bgr is None:
+        return False
+    gains = np.linspace(_CORD_GAIN[0], _CORD_GAIN[1], 5)[:, None]
+    bgr = np.clip(gains * np.asarray(cord_bgr, float), 0, 255).astype(np.uint8)
+    return not np.any(threshold(bgr[None], params))
+
+
+def cord_across(
+    image_bgr: np.ndarray,
+    params: DetectConfig,
+    cord: np.ndarray,
+    centre: tuple[float, float],
+    factors: dict[str, float],
+) -> float | None:
+    """The share of the points along the cord's predicted image over the load (from its
+    first point, the load's top, until it leaves ``_ACROSS_REACH`` of the fitted ellipse)
+    that see the cord (out of the HSV range, or another grey than both sides), at the best
+    of the paths shifted up to ``_ACROSS_SHIFT`` x the radius across; None when the stretch
+    has too few points in the image."""
+    h, w = image_bgr.shape[:2]
+    arc = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(cord[:, 0]), np.diff(cord[:, 1])))])
+    at = np.arange(0.0, arc[-1], 1.0)
+    x, y = np.interp(at, arc, cord[:, 0]), np.interp(at, arc, cord[:, 1])
+    t = math.radians(factors["ellipse_angle_deg"])
+    c, s = math.cos(t), math.sin(t)
+    dx, dy = x - centre[0], y - centre[1]
+    a, b = factors["ellipse_a_px"], factors["ellipse_b_px"]
+    rr = ((dx * c + dy * s) / a) ** 2 + ((dy * c - dx * s) / b) ** 2
+    beyond = np.flatnonzero(rr >= _ACROSS_REACH**2)
+    end = int(beyond[0]) if len(beyond) else len(at)
+    x, y, at = x[:end], y[:end], at[:end]
+    inside = (x >= 0) & (y >= 0) & (x <= w - 1) & (y <= h - 1)
+    if np.count_nonzero(inside) < _ACROSS_MIN_PX:
+        return None
+    x, y = x[inside], y[inside]
+    width = np.interp(at[inside], arc, cord[:, 2])
+    tx, ty = cord[-1, 0] - cord[0, 0], cord[-1, 1] - cord[0, 1]
+    norm = math.hypot(tx, ty) or 1.0
+    nx, ny = -ty / norm, tx / norm  # across the cord
+    reach = max(1, round(_ACROSS_SHIFT * 0.5 * (a + b)))
+    shift = np.arange(-reach, reach + 1, dtype=float)[:, None]  # paths x samples
+    side = 0.5 * width + _CORD_SIDE_PX
+    # every path's pixels, in a crop around them: the line (3 across its middle half), sides
+    span = reach + float(side.max()) + 1.0
+    x0, y0 = max(math.floor(float(x.min()) - span), 0), max(math.floor(float(y.min()) - span), 0)
+    x1 = min(math.ceil(float(x.max()) + span) + 1, w)
+    y1 = min(math.ceil(float(y.max()) + span) + 1, h)
+    crop = image_bgr[y0:y1, x0:x1]
+    grey = cv2.cvtColor(crop, cv2.COLOR_BGR2GRAY).astype(np.float32)
+    out = threshold(crop, params) == 0
+
+    def pixels(values: np.ndarray, across: np.ndarray | float) -> np.ndarray:
+        """``values`` (of the crop) at the paths' points ``across`` px beside the cord."""
+        xi = np.clip(np.rint(x + (shift + across) * nx) - x0, 0, x1 - x0 - 1).astype(np.intp)
+        yi = np.clip(np.rint(y + (shift + across) * ny) - y0, 0, y1 - y0 - 1).astype(np.intp)
+        return np.asarray(values[yi, xi])
+
+    middle = [k * width for k in (-0.25, 0.0, 0.25)]
+    line_out = np.logical_or.reduce([pixels(out, o) for o in middle])
+    line = np.mean([pixels(grey, o) for o in middle], axis=0)
+    d1, d2 = line - pixels(grey, side), line - pixels(grey, -side)
+    lighter = line_out | ((d1 > _CORD_CONTRAST) & (d2 > _CORD_CONTRAST))
+    darker = line_out | ((d1 < -_CORD_CONTRAST) & (d2 < -_CORD_CONTRAST))
+    return float(max(lighter.mean(axis=1).max(), darker.mean(axis=1).max()))
+
+
+def _cord_across_gate(
+    cand: Candidate,
+    image_bgr: np.ndarray,
+    params: DetectConfig,
+    hint: Hint | None,
+    strict: bool = False,
+) -> Candidate:
+    """The cord-across factor on a passing candidate (:func:`cord_across` against
+    ``detect.min_cord_across``): the candidate with its score multiplied by it, or unchanged
+    when the cord's colour may be the load's (:func:`cord_contrasts`) or there is no
+    evidence. Like the shading gate only while acquiring, with the tracker's geometry."""
+    if params.min_cord_across <= 0 or hint is None or hint.cord_at is None:
+        return cand
+    if hint.predicted_px is not None and not strict:
+        return cand
+    if not cord_contrasts(params, hint.cord_bgr):
+        return cand
+    factors = dict(cand.factors) if cand.factors is not None else {}
+    if "ellipse_a_px" not in factors:  # a rim found in a merged blob: a circle
+        r = math.sqrt(cand.area_px / math.pi)
+        factors.update(ellipse_a_px=r, ellipse_b_px=r, ellipse_angle_deg=0.0)
+    reach = 1.2 * max(factors["ellipse_a_px"], factors["ellipse_b_px"])
+    cord = hint.cord_at(cand.pixel[0], cand.pixel[1], reach)
+    seen = None if cord is None else cord_across(image_bgr, params, cord, cand.pixel, factors)
+    if seen is None:
+        return cand
+    f = _logistic((seen - params.min_cord_across) / _W_ACROSS)
+    factors["cord_across_raw"] = seen
+    factors["cord_across"] = f
+    factors["score"] = cand.score * f
+    return dataclasses.replace(cand, score=cand.score * f, factors=factors)
+
+
+def _sphere_gates(
+    cand: Candidate,
+    image_bgr: np.ndarray,
+    params: DetectConfig,
+    hint: Hint | None,
+    strict: bool = False,
+) -> Candidate:
+    """The gates that tell a hanging sphere from a flat patch of its outline (acquiring):
+    shading (:func:`_shading_gate`), then the cord across it (:func:`_cord_across_gate`)."""
+    cand = _shading_gate(cand, image_bgr, params, hint, strict)
+    if cand.score < params.min_score and not strict:  # a merged rim's score is below it
+        return cand
+    return _cord_across_gate(cand, image_bgr, params, hint, strict)
 
 
 def _has_lobes(cand: Candidate | None) -> bool:
@@ -1369,7 +1611,7 @@ def _search(
                 if piece is not None:
                     piece = _outline_gate(piece, params, hint)
                 if piece is not None and piece.score >= params.min_score:
-                    piece = _shading_gate(piece, image_bgr, params, hint)
+                    piece = _sphere_gates(piece, image_bgr, params, hint)
                 ok = piece is not None and piece.score >= params.min_score
                 if ok and piece is not None and piece.area_px <= max_area:
                     out.append(piece)
@@ -1394,7 +1636,7 @@ def _search(
             cand = _outline_gate(cand, params, hint)
             factors = cand.factors or factors
         if cand is not None and cand.score >= params.min_score:
-            cand = _shading_gate(cand, image_bgr, params, hint)
+            cand = _sphere_gates(cand, image_bgr, params, hint)
             factors = cand.factors or factors
         if cand is None or cand.score < params.min_score:
             weakest = weakest_gate(factors)
@@ -1454,8 +1696,9 @@ def _recover_merged(
                 continue  # the load is dark all over: its disc lies inside the blob
         score = 0.25 / (1.0 + min(residual, 10.0))  # below any isolated round blob
         cand = Candidate((mu, mv), math.pi * radius * radius, 0.0, 0.0, score, 1.0, residual, True)
-        cand = _shading_gate(cand, image_bgr, params, hint, strict=True)
-        if (cand.factors or {}).get("shading", 1.0) < 0.5:
+        cand = _sphere_gates(cand, image_bgr, params, hint, strict=True)
+        f = cand.factors or {}
+        if min(f.get(k, 1.0) for k in ("shading", "sphere", "cord_across")) < 0.5:
             continue  # a flat patch's lobe, not a sphere
         out.append(cand)
         if tracking:

@@ -222,8 +222,19 @@ def explain_miss(best_reject: dict[str, float], params: DetectConfig) -> str:
             f" (area {raw:.2f} x the expected; detect.size_gate {limit:g} accepts "
             f"{1 / limit:.2f}..{limit:.2f}x)"
         )
+    if gate == "sphere":
+        return head + (
+            f" (sphere term {raw:+.3f}: its light falls off towards the centre, where a lit "
+            "sphere's grows, and no cord is seen running into it)"
+        )
     if not key:
         return head + f" ({raw:.2f} of the outline on the fitted ellipse; needs >= 0.45)"
+    if gate == "cord_across":
+        return head + (
+            f" (cord across {raw:.2f} vs detect.{key} {params.min_cord_across:g}: "
+            f"{raw - params.min_cord_across:+.3f}; a cord of load.cable_rgb, outside the HSV "
+            "range, would cut a slit from the load's top to its rim: none is there)"
+        )
     limit = float(getattr(params, key))
     need = best_reject.get("shading_need", limit) if gate == "shading" else limit
     if abs(need - limit) > 1e-6:
@@ -250,6 +261,11 @@ def _shading_need_why(best_reject: dict[str, float], raised: bool) -> str:
     if best_reject.get("cord_unseen", 0.0) > 0.5:
         where = "none of it in view" if seen is None else f"{seen:.2f} of its points"
         why.append(f"no cord is seen running into it ({where})")
+    if best_reject.get("cord_visible", 0.0) > 0.5:
+        ground = best_reject.get("cord_visible_raw", 0.0)
+        why.append(
+            f"the ground beside its path would show a cord of load.cable_rgb ({ground:.2f} of it)"
+        )
     return "raised as " + " and ".join(why or ["a rim found in a merged blob"])
 
 

@@ -151,6 +151,8 @@ class Tracker:
         self.gate_misses: Counter[str] = Counter()
         self.last_result: DetectResult | None = None
         self._v_window: VWindow | None = None  # detect.adaptive's learnt V range
+        r, g, b = cfg.load.cable_rgb
+        self._cord_bgr = (int(b), int(g), int(r))
 
     # ------------------------------------------------------------------ settings
     def update_detect(self, params: DetectConfig) -> None:
@@ -258,6 +260,7 @@ class Tracker:
             radius_at=radius_at,
             outline_at=outline_at,
             cord_at=cord_at,
+            cord_bgr=self._cord_bgr,
         )
 
     def process(

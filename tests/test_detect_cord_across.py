@@ -1,0 +1,162 @@
+"""The cord's colour as evidence (``Hint.cord_bgr``, from ``load.cable_rgb``): a cord whose
+colour is outside the load's HSV range must show across the load, from the load's top where
+it is tied to the rim (:func:`loadcam.detect.core.cord_across`, ``detect.min_cord_across``);
+and a cord that is not seen where the ground beside its path is sure to show it is missing
+(:func:`loadcam.detect.core.cord_visible`: the candidate needs the shading of an off
+outline). A flat dark patch of the load's size has neither. Rendered scenes of the
+variation set's tuning seeds (with the flat ellipses, as the bench draws them); real OpenCV
+throughout."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from loadcam.benchmarks.accuracy import CORDS, colour_thresholds, variation_scenes
+from loadcam.config import Config, DetectConfig
+from loadcam.detect import Hint, detect
+from loadcam.detect.core import _CORD_VISIBLE, cord_across, cord_contrasts, cord_visible
+from loadcam.detect.tuning import explain_miss
+from loadcam.render import Scene, render
+from loadcam.track.pipeline import Tracker
+from loadcam.types import Frame
+
+
+def _scene(seed: int, index: int) -> tuple[Config, Scene]:
+    *_, (cfg, sc, _) = variation_scenes(seed, index + 1)
+    return cfg, sc
+
+
+def _hint(tracker: Tracker, image: np.ndarray, sc: Scene) -> Hint:
+    frame = Frame(image, 0, 0, attitude=sc.attitude, gimbal_rad=sc.gimbal_rad)
+    return tracker.hint(frame, sc.attitude, tracker._gimbal_for(frame, sc.attitude))
+
+
+def _bgr(rgb: tuple[int, int, int]) -> tuple[int, int, int]:
+    return rgb[2], rgb[1], rgb[0]
+
+
+def _params(colour: str) -> DetectConfig:
+    lo, hi = colour_thresholds(colour)
+    return dataclasses.replace(Config().detect, hsv_lo=lo, hsv_hi=hi)
+
+
+def test_a_cord_contrasts_with_the_load_only_outside_its_range() -> None:
+    """A light cord on a black load and a dark one on a white or blue load are outside the
+    load's range at every exposure; a dark cord on a black load, a light one on a white
+    load, or an unknown colour are no evidence."""
+    light, dark = _bgr(CORDS["light"]), _bgr(CORDS["dark"])
+    assert cord_contrasts(_params("black"), light)
+    assert cord_contrasts(_params("white"), dark)
+    assert cord_contrasts(_params("blue"), dark)
+    assert not cord_contrasts(_params("black"), dark)
+    assert not cord_contrasts(_params("white"), light)
+    assert not cord_contrasts(_params("black"), None)
+
+
+# Loads in view: a light cord on a black load whose blob takes in part of its shadow (the
+# centre a few px off, so the predicted path is beside the cord), a thin (2 px) dark cord on
+# a blue load, which blends with the load's colour in the pixels (seen by its grey), and a
+# light cord on a black load cut by the image's top edge.
+@pytest.mark.parametrize("seed,index", [(8, 895), (8, 670), (7, 838)])
+def test_the_cord_is_seen_across_the_load(seed: int, index: int) -> None:
+    cfg, sc = _scene(seed, index)
+    image, truth = render(sc, cfg)
+    assert truth["visible_fraction"] >= 0.7
+    tracker = Tracker(cfg)
+    hint = _hint(tracker, image, sc)
+    assert cord_contrasts(cfg.detect, hint.cord_bgr)
+    msg = tracker.process(Frame(image, 0, 0, attitude=sc.attitude, gimbal_rad=sc.gimbal_rad))
+    assert msg.valid and msg.pixel is not None
+    result = tracker.last_result
+    assert result is not None and result.pixel is not None
+    u, v = result.pixel
+    assert hint.radius_at is not None and hint.cord_at is not None
+    r = hint.radius_at(u, v)
+    cord = hint.cord_at(u, v, 1.2 * r)
+    assert cord is not None
+    circle = {"ellipse_a_px": r, "ellipse_b_px": r, "ellipse_angle_deg": 0.0}
+    seen = cord_across(image, cfg.detect, cord, (u, v), circle)
+    assert seen is not None and seen >= 0.9
+
+
+# Flat dark patches of the load's apparent size with the load out of view, taken for the
+# load by main e8bc28b (session 4's detector): 8/879, a light cord, the rim of a patch
+# merged with another (no slit where the cord would cross it); 10/671 and 13/59, a dark
+# cord, whose path runs over a bright ground with no cord on it (shading 0.022 and 0.020,
+# above the 0.02 a candidate without a cord needed); 12/618, a dark cord, the rim of a patch
+# merged with another (shading 0.25, its light falling off towards the centre: sphere term
+# -0.63).
+@pytest.mark.parametrize("seed,index", [(8, 879), (10, 671), (13, 59), (12, 618)])
+def test_a_flat_patch_without_the_cords_evidence_is_no_load(seed: int, index: int) -> None:
+    cfg, sc = _scene(seed, index)
+    image, truth = render(sc, cfg)
+    assert truth["visible_fraction"] == 0.0
+    tracker = Tracker(cfg)
+    hint = _hint(tracker, image, sc)
+    # the premise: without the cord's geometry the patch is taken for the load
+    assert detect(image, cfg.detect, dataclasses.replace(hint, cord_at=None)).found
+    msg = tracker.process(Frame(image, 0, 0, attitude=sc.attitude, gimbal_rad=sc.gimbal_rad))
+    assert not msg.valid
+
+
+@pytest.mark.parametrize("seed,index", [(10, 671), (13, 59)])
+def test_a_missing_cord_is_explained(seed: int, index: int) -> None:
+    cfg, sc = _scene(seed, index)
+    image, _ = render(sc, cfg)
+    tracker = Tracker(cfg)
+    tracker.process(Frame(image, 0, 0, attitude=sc.attitude, gimbal_rad=sc.gimbal_rad))
+    reject = tracker.last_result.best_reject if tracker.last_result else None
+    assert reject is not None and reject["cord_visible"] > 0.5
+    assert "the ground beside its path would show a cord" in explain_miss(reject, cfg.detect)
+
+
+def test_a_cord_across_nothing_is_explained() -> None:
+    """The closest blob rejected by the cord-across gate names it and its key."""
+    factors = {"score": 0.02, "cord_across": 0.04, "cord_across_raw": 0.0}
+    line = explain_miss(factors, Config().detect)
+    assert "weakest: cord_across" in line and "detect.min_cord_across 0.1" in line
+
+
+# The ground beside the cord's path decides whether a cord not seen is evidence: a dark cord
+# over our renderer's bright ground is sure to show (7/2, a black load: seen, visible), a
+# light cord over a bright ground may not (7/205: a black load whose light cord is lost in
+# the ground beside it, not seen and not visible, so no evidence against it).
+@pytest.mark.parametrize("seed,index,visible", [(7, 2, True), (7, 205, False)])
+def test_the_ground_tells_whether_a_cord_would_show(seed: int, index: int, visible: bool) -> None:
+    cfg, sc = _scene(seed, index)
+    image, truth = render(sc, cfg)
+    assert truth["visible_fraction"] >= 0.7
+    u, v = truth["pixel"]
+    hint = _hint(Tracker(cfg), image, sc)
+    assert hint.radius_at is not None and hint.cord_at is not None and hint.cord_bgr is not None
+    r = hint.radius_at(u, v)
+    cord = hint.cord_at(u, v, 4.5 * r)
+    assert cord is not None
+    share = cord_visible(image, cord, (u, v), r, hint.cord_bgr)
+    assert share is not None and (share >= _CORD_VISIBLE) == visible
+
+
+# Flat dark patches with clear shading from a slope across them (a shadow's edge, the
+# vignetting), no cord into them and the load out of view, taken for the load by main
+# e8bc28b with confidence 0.98-0.998: 14/279 (shading 0.090) and 8/875 (cut by the image's
+# bottom edge, 0.157). Their light falls off towards the centre (sphere term -0.05, -0.04),
+# where a lit sphere's grows.
+@pytest.mark.parametrize("seed,index", [(14, 279), (8, 875)])
+def test_a_flat_patch_whose_centre_is_not_lit_as_a_spheres_is_no_load(
+    seed: int, index: int
+) -> None:
+    cfg, sc = _scene(seed, index)
+    image, truth = render(sc, cfg)
+    assert truth["visible_fraction"] == 0.0
+    tracker = Tracker(cfg)
+    hint = _hint(tracker, image, sc)
+    # the premise: without the cord's geometry (no cord can be not seen) it is taken
+    assert detect(image, cfg.detect, dataclasses.replace(hint, cord_at=None)).found
+    msg = tracker.process(Frame(image, 0, 0, attitude=sc.attitude, gimbal_rad=sc.gimbal_rad))
+    assert not msg.valid
+    reject = tracker.last_result.best_reject if tracker.last_result else None
+    assert reject is not None and reject["sphere_raw"] < 0.0 and reject["sphere"] < 0.5
+    assert "weakest: sphere" in explain_miss(reject, cfg.detect)

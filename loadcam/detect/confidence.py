@@ -23,22 +23,18 @@ FIT = {
     "renderer": "loadcam",
     "seeds": [7, 8, 9, 10, 11, 12],
     "scenes": 6000,
-    "detections": 3670,
-    "wrong": 34,
+    "detections": 3642,
+    "wrong": 9,
 }
 # (mean raw score of an isotonic block, probability right), raw score ascending
 WHOLE: tuple[tuple[float, float], ...] = (
-    (0.4974, 0.8226),
-    (0.7293, 0.9789),
-    (0.8724, 0.9998),
+    (0.5327, 0.8871),
+    (0.8694, 0.9998),
 )
 CUT: tuple[tuple[float, float], ...] = (
-    (0.144, 0.7903),
-    (0.301, 0.7984),
-    (0.6818, 0.947),
-    (0.8528, 0.9847),
-    (0.8929, 0.9847),
-    (0.9053, 0.9907),
+    (0.2452, 0.9267),
+    (0.7943, 0.9939),
+    (0.8809, 0.9986),
 )
 # END GENERATED
 

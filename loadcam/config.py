@@ -218,8 +218,9 @@ class DetectConfig:
         hi=1.0,
         doc="soft gate while acquiring, when load.cable_rgb is outside the HSV range (a light "
         "cord on a dark load, a dark one on a coloured load): the share of the cord's image "
-        "over the blob, from the load's top to its rim, that is out of the range (the slit "
-        "the cord cuts; a flat patch has none there); needs the tracker's geometry; 0 disables",
+        "over the blob, from the load's top to its rim, that shows it (out of the range or "
+        "of another grey: a flat patch has none there); set load.cable_rgb to your cord's "
+        "colour; needs the tracker's geometry; 0 disables",
     )
     edge_fit: bool = key(
         True,

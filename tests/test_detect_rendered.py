@@ -77,7 +77,16 @@ CASES = [
         0.3,
     ),
     ("low_light", scene(400.0, 300.0, exposure_gain=0.45), CFG, True, "ok", 0.5),
-    ("red_load_hue_wrap", scene(250.0, 180.0, load_bgr=(20, 10, 200)), RED_CFG, True, "ok", 0.5),
+    # with its cord, as every real view has it: a dark cord must show across a red load
+    # (detect.min_cord_across; a red load without one is taken for a flat red patch)
+    (
+        "red_load_hue_wrap",
+        scene(250.0, 180.0, load_bgr=(20, 10, 200), cable=True),
+        RED_CFG,
+        True,
+        "ok",
+        0.5,
+    ),
     ("motion_blur", scene(300.0, 260.0, blur_px=8.0, blur_angle_rad=0.4), CFG, True, "ok", 0.6),
     ("jpeg_60", scene(330.0, 220.0, jpeg_quality=60), CFG, True, "ok", 0.5),
 ]

@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from loadcam.benchmarks.accuracy import variation_scene, variation_scenes
+from loadcam.benchmarks.accuracy import LOAD_COLOURS, variation_scene, variation_scenes
 from loadcam.config import Config
 from loadcam.detect import Hint, detect
 from loadcam.detect.tuning import explain_miss
@@ -296,22 +296,34 @@ def test_a_lumpy_patch_is_no_merged_load(seed: int, index: int) -> None:
     assert not msg.valid
 
 
-def test_the_flat_ellipses_come_from_a_second_stream() -> None:
-    """The variation set's flat ellipses (black loads only) do not change the scenes drawn
-    from the seed's first stream: the same seed gives the same scenes with and without them,
-    but for the added patches."""
-    rng = np.random.default_rng(7)
-    added = 0
+def test_the_look_alikes_come_from_streams_of_their_own() -> None:
+    """The variation set's flat ellipses (black loads, the second stream) and look-alikes in
+    the load's colour (the other loads, the third) do not change the scenes drawn from the
+    seed's first stream: the same seed gives the same scenes with and without them, but for
+    the added patches; a black load's scene is what it was before the third stream."""
+    plain, first = np.random.default_rng(7), np.random.default_rng(7)
+    flat = np.random.default_rng([7, 1])
+    added = {"black": 0, "colour": 0}
     for i, (cfg, sc, values) in enumerate(variation_scenes(7, 60)):
-        cfg0, sc0, values0 = variation_scene(rng, i)
+        cfg0, sc0, values0 = variation_scene(plain, i)
+        _, sc_flat, _ = variation_scene(first, i, flat)
         assert values == values0 and cfg == cfg0
         assert dataclasses.replace(sc, patches=sc0.patches) == sc0
         extra = sc.patches[len(sc0.patches) :]
         assert sc.patches[: len(sc0.patches)] == sc0.patches
-        assert not extra or values["load"] == "black"
-        assert all(p.shape == "ellipse" and p.aspect >= 0.6 for p in extra)
-        added += len(extra)
-    assert added > 0
+        if values["load"] == "black":
+            assert sc == sc_flat
+            assert all(p.shape == "ellipse" and p.aspect >= 0.6 for p in extra)
+            added["black"] += len(extra)
+        else:
+            assert sc_flat == sc0
+            colour = np.array(LOAD_COLOURS[values["load"]], float)
+            for p in extra:
+                assert p.shape in ("ellipse", "rect") and p.aspect >= 0.6
+                ratio = np.array(p.bgr, float) / np.maximum(colour, 1.0)
+                assert ((ratio > 0.45) & (ratio < 1.15)).all()  # the load's paint, lit or shaded
+            added["colour"] += len(extra)
+    assert added["black"] > 0 and added["colour"] > 0
 
 
 @pytest.mark.parametrize("seed,index", [(7, 778), (8, 273)])

@@ -4,8 +4,9 @@ on random rendered scenes and on the recordings in ``recorded_frames/``.
 **Two renderers** (issue 10): the variation set (:func:`variation_scene`, every variation
 on: cord colour and width from a camera beside the attachment point, specular highlight,
 landing-gear legs hiding the load, load colour black / red (hue wrap) / orange / yellow /
-blue / white on a dark ground, exposure, white balance and vignetting, lens distortion) is
-rendered by loadcam's own renderer and by MuJoCo (:mod:`loadcam.render.mjrender`), and every
+blue / white on a dark ground, exposure, white balance and vignetting, lens distortion,
+flat look-alikes of the load's colour and size: dark ellipses for a black load, lids and
+sheets for the others) is rendered by loadcam's own renderer and by MuJoCo (:mod:`loadcam.render.mjrender`), and every
 figure is reported for both side by side, with the recall of each variation. The
 detector's defaults were chosen on loadcam's renderer and drawn test scenes; MuJoCo's
 figures are held out (nothing was tuned on them).
@@ -43,7 +44,7 @@ from loadcam.capture.files import FolderSource
 from loadcam.config import Config, load_config
 from loadcam.geometry import load_from_swing
 from loadcam.render import Scene, random_patches, random_scene, render, whole_in_view
-from loadcam.render.scene import flat_ellipses
+from loadcam.render.scene import flat_ellipses, flat_lookalikes
 from loadcam.schema import Load
 from loadcam.timing import now_ns
 from loadcam.track.pipeline import Tracker
@@ -191,7 +192,10 @@ def _bgr_of_hue(hue: int) -> tuple[int, int, int]:
 
 
 def variation_scene(
-    rng: np.random.Generator, i: int, flat_rng: np.random.Generator | None = None
+    rng: np.random.Generator,
+    i: int,
+    flat_rng: np.random.Generator | None = None,
+    lookalike_rng: np.random.Generator | None = None,
 ) -> tuple[Config, Scene, dict[str, str]]:
     """Scene ``i`` of the variation set: the benchmark scene (gimbal mode by turn, attitude
     <= 25 deg, swing <= 35 deg, dark patches, one in ten out of view) with every variation
@@ -200,8 +204,10 @@ def variation_scene(
     the load's colour and its thresholds (white on a dark ground); exposure 0.6-1.5 with a
     white-balance cast and vignetting; no, wide (k1 -0.3) or pincushion lens. With
     ``flat_rng`` (a second stream, so the scenes drawn from ``rng`` stay the same), black
-    loads also get 0-2 flat dark ellipses of their apparent size (:func:`flat_ellipses`).
-    Returns the config, the scene and the variation values (for per-variation recall)."""
+    loads also get 0-2 flat dark ellipses of their apparent size (:func:`flat_ellipses`);
+    with ``lookalike_rng`` (a third stream) the other loads get 0-2 flat lids and sheets of
+    their own colour and size (:func:`flat_lookalikes`). Returns the config, the scene and
+    the variation values (for per-variation recall)."""
     cfg, scene = bench_scene(rng, i)
     n_flat = int(flat_rng.integers(0, 3)) if flat_rng is not None else 0
     load = str(rng.choice(list(LOAD_COLOURS)))
@@ -232,10 +238,22 @@ def variation_scene(
         patches = patches + flat_ellipses(
             flat_rng, scene.vehicle_ne_m, 0.5 * height, n_flat, load_equivalent_disc_m(cfg, height)
         )
+    n_alike = int(lookalike_rng.integers(0, 3)) if lookalike_rng is not None else 0
+    if load != "black" and n_alike and lookalike_rng is not None:
+        height = scene.height_above_ground_m
+        patches = patches + flat_lookalikes(
+            lookalike_rng,
+            scene.vehicle_ne_m,
+            0.5 * height,
+            n_alike,
+            load_equivalent_disc_m(cfg, height),
+            LOAD_COLOURS[load],
+        )
     objects = scene.objects
     if load not in ("black", "white"):
         # A ball of the load's own colour and size on the ground cannot be told from the
-        # load in one frame; the coloured distractors keep 60+ hue steps away from it.
+        # load in one frame; the coloured distractors keep 60+ hue steps away from it. Flat
+        # things of its colour can (no sphere's shading, no cord): the look-alikes above.
         hue = (lo[0] + 12) % 180
         objects = tuple(
             dataclasses.replace(o, bgr=_bgr_of_hue((hue + 60 + int(rng.integers(0, 60))) % 180))
@@ -317,11 +335,12 @@ def reliability(answers: list[tuple[float, bool]]) -> list[dict[str, Any]]:
 
 def variation_scenes(seed: int, n: int) -> Iterator[tuple[Config, Scene, dict[str, str]]]:
     """The first ``n`` scenes of the variation set of ``seed`` (:func:`variation_scene`,
-    with the flat ellipses' second stream)."""
+    with the flat ellipses' second stream and the coloured look-alikes' third)."""
     rng = np.random.default_rng(seed)
     flat = np.random.default_rng([seed, 1])
+    lookalike = np.random.default_rng([seed, 2])
     for i in range(n):
-        yield variation_scene(rng, i, flat)
+        yield variation_scene(rng, i, flat, lookalike)
 
 
 def expected_calibration_error(answers: list[tuple[float, bool]], bins: int = 10) -> float | None:

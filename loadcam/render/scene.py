@@ -261,6 +261,55 @@ def flat_ellipses(
     return tuple(out)
 
 
+# Look-alikes in the load's colour: flat things of its apparent size a user flying a red,
+# yellow or white load meets (a lid, a plate, a sheet of paper; A4 is 0.71 across its
+# length). Their colour is the load's times a brightness in the range the load's own disc
+# spans (0.6: the bench's shaded side, ambient 0.55-0.75; 1: full sun), each channel
+# within +-10 % of it (a different paint; a few hue steps, inside the load's +-12).
+LOOKALIKE_KINDS = ("lid", "sheet")
+_LID_ASPECT = (0.6, 1.0)  # a lid or plate seen a little obliquely, as flat_ellipses
+_SHEET_ASPECT = (0.6, 0.8)  # paper, a card, a tile
+_LOOKALIKE_BRIGHTNESS = (0.6, 1.0)
+_LOOKALIKE_CHANNEL_JITTER = 0.1
+
+
+def flat_lookalikes(
+    rng: np.random.Generator,
+    centre_ne: tuple[float, float],
+    spread_m: float,
+    n: int,
+    load_equiv_m: float,
+    load_bgr: BGR,
+) -> tuple[GroundPatch, ...]:
+    """``n`` flat things on the ground in the load's colour ``load_bgr`` and of its
+    apparent size (0.7-1.5x the area of a disc ``load_equiv_m`` across, as
+    :func:`flat_ellipses`), within ``spread_m`` of ``centre_ne``: lids (nearly round
+    ellipses) and sheets (rectangles), see ``LOOKALIKE_KINDS``. In one frame their colour
+    and size are the load's; their flat shading and the missing cord are not."""
+    disc = math.pi * (0.5 * load_equiv_m) ** 2
+    out = []
+    for _ in range(n):
+        kind = str(rng.choice(LOOKALIKE_KINDS))
+        shape, (lo, hi) = ("ellipse", _LID_ASPECT) if kind == "lid" else ("rect", _SHEET_ASPECT)
+        bright = float(rng.uniform(*_LOOKALIKE_BRIGHTNESS))
+        jitter = rng.uniform(-_LOOKALIKE_CHANNEL_JITTER, _LOOKALIKE_CHANNEL_JITTER, 3)
+        bgr = tuple(int(min(255.0, c * bright * (1.0 + j))) for c, j in zip(load_bgr, jitter))
+        out.append(
+            patch_with_area(
+                shape,
+                disc * float(rng.uniform(0.7, 1.5)),
+                float(rng.uniform(lo, hi)),
+                ne_m=(
+                    centre_ne[0] + float(rng.uniform(-spread_m, spread_m)),
+                    centre_ne[1] + float(rng.uniform(-spread_m, spread_m)),
+                ),
+                angle_rad=float(rng.uniform(0, math.pi)),
+                bgr=bgr,
+            )
+        )
+    return tuple(out)
+
+
 def load_equivalent_ground_m(cfg: Config, height_m: float) -> float:
     """Diameter of a ground disc (``height_m`` below) that looks as big as the load hanging
     straight down (seen from the attachment point): apparent size goes as size / distance,

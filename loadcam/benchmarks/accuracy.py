@@ -21,7 +21,8 @@ direction, on frames with the whole load in view but for its cord
 thesis' ``fov_linear`` model (K = FOV / diagonal px, with the FOV of the same lens).
 Recall: share of frames with >= 70 % of the load in view (the truth's
 ``visible_fraction``: in the image and not hidden by a leg, an object or its own cord) that
-give a valid estimate. False detections: share of frames with none of it in view (moved
+give a valid estimate of the load itself: its direction within ``RIGHT_DEG`` of the truth (a
+look-alike taken instead is a miss, counted as ``wrong_target``). False detections: share of frames with none of it in view (moved
 out of view, or hidden) that give one.
 Targets: pinhole median <= 0.2°, p95 <= 0.6°; recall >= 99 %; false detections <= 0.5 %.
 """
@@ -102,14 +103,23 @@ class Tally:
         }
 
 
+# A detection is right when its load direction is within this of the truth (the load, not
+# a distractor: 1 deg is about a third of the load's radius at 1 m).
+RIGHT_DEG = 1.0
+# The miss reason of a valid detection of something else while the load is in view.
+WRONG_TARGET = "wrong_target"
+
+
 def _score(tally: Tally, msg: Load, truth: dict[str, Any], load_true: Any, model: str) -> None:
     frac = float(truth.get("visible_fraction", 1.0 if truth.get("visible") else 0.0))
     if model == "pinhole":
         if frac >= 0.7:
+            # recalled: found, and the load itself (a look-alike taken instead is a miss)
             tally.in_view += 1
-            tally.recalled += bool(msg.valid)
-            if not msg.valid:
-                reason = msg.reason or "?"
+            right = msg.valid and cable_angle_deg(msg.load_ned_m, load_true) <= RIGHT_DEG
+            tally.recalled += right
+            if not right:
+                reason = (msg.reason or "?") if not msg.valid else WRONG_TARGET
                 tally.misses[reason] = tally.misses.get(reason, 0) + 1
         elif frac == 0.0:
             tally.empty += 1
@@ -296,11 +306,6 @@ def variation_scene(
     return cfg, scene, values
 
 
-# A detection is right when its load direction is within this of the truth (the load, not
-# a distractor: 1 deg is about a third of the load's radius at 1 m).
-RIGHT_DEG = 1.0
-
-
 def detection_right(msg: Load, scene: Scene, truth: dict[str, Any]) -> bool:
     """Whether a valid detection found the load: the load is in view and the detected load
     direction is within ``RIGHT_DEG`` of the truth (the bench's reliability table and the
@@ -378,9 +383,10 @@ def variation_set(n: int, renderer: str, seed: int = 2026) -> dict[str, Any]:
         _score(tally, msg, truth, scene.load_ned_m, "pinhole")
         frac = float(truth["visible_fraction"])
         if frac >= 0.7:
+            right = msg.valid and detection_right(msg, scene, truth)
             for k, v in values.items():
                 hit = per[k].setdefault(v, [0, 0])
-                hit[0] += bool(msg.valid)
+                hit[0] += right
                 hit[1] += 1
         if msg.valid:
             (conf_ok if frac > 0 else conf_false).append(float(msg.confidence or 0.0))

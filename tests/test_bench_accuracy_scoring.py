@@ -1,0 +1,59 @@
+"""How ``loadcam bench accuracy`` scores one frame: recall counts the load itself, not a
+look-alike taken instead (a valid estimate more than ``RIGHT_DEG`` off the truth)."""
+
+from __future__ import annotations
+
+import math
+
+from loadcam.benchmarks.accuracy import RIGHT_DEG, WRONG_TARGET, Tally, _score
+from loadcam.geometry import load_from_swing
+from loadcam.schema import Load
+
+CABLE_M = 1.0
+TRUE_SWING = (math.radians(10.0), math.radians(-5.0))
+
+
+def _load(valid: bool, swing: tuple[float, float] | None, reason: str = "ok") -> Load:
+    ned = None
+    if swing is not None:
+        n, e, d = (float(v) for v in load_from_swing(swing, CABLE_M))
+        ned = (n, e, d)
+    return Load(
+        seq=0,
+        t_capture_ns=0,
+        valid=valid,
+        pixel=(320.0, 240.0) if valid else None,
+        area_px=100.0 if valid else 0.0,
+        load_ned_m=ned,
+        swing_rad=swing,
+        latency_ms=1.0,
+        reason=reason,
+    )
+
+
+def _scored(msg: Load, fraction: float) -> Tally:
+    tally = Tally()
+    truth = {"visible_fraction": fraction, "visible": fraction > 0}
+    _score(tally, msg, truth, load_from_swing(TRUE_SWING, CABLE_M), "pinhole")
+    return tally
+
+
+def test_the_load_itself_is_recalled() -> None:
+    near = (TRUE_SWING[0] + math.radians(0.2), TRUE_SWING[1])
+    tally = _scored(_load(True, near), 1.0)
+    assert (tally.in_view, tally.recalled, tally.misses) == (1, 1, {})
+
+
+def test_a_look_alike_taken_with_the_load_in_view_is_a_miss() -> None:
+    off = (TRUE_SWING[0] + math.radians(3.0 * RIGHT_DEG), TRUE_SWING[1])
+    tally = _scored(_load(True, off), 0.9)
+    assert (tally.in_view, tally.recalled) == (1, 0)
+    assert tally.misses == {WRONG_TARGET: 1}
+    assert tally.summary()["recall"] == 0.0
+
+
+def test_a_miss_keeps_its_reason_and_an_estimate_without_the_load_is_false() -> None:
+    tally = _scored(_load(False, None, reason="bad_shape"), 1.0)
+    assert tally.misses == {"bad_shape": 1}
+    empty = _scored(_load(True, TRUE_SWING), 0.0)
+    assert (empty.empty, empty.false, empty.in_view) == (1, 1, 0)

@@ -160,3 +160,22 @@ def test_a_flat_patch_whose_centre_is_not_lit_as_a_spheres_is_no_load(
     reject = tracker.last_result.best_reject if tracker.last_result else None
     assert reject is not None and reject["sphere_raw"] < 0.0 and reject["sphere"] < 0.5
     assert "weakest: sphere" in explain_miss(reject, cfg.detect)
+
+
+# A white sheet of the load's size on a dark ground (the variation set's flat look-alikes of
+# a white load's colour), the load out of view, in bright light: clipped, so its shading
+# cannot be judged, and a light cord (no slit across white). The dark ground beside the
+# cord's path would show the cord: none is there. Taken for the load by main 2853988.
+@pytest.mark.parametrize("seed,index", [(8, 441), (12, 137)])
+def test_a_clipped_flat_patch_without_its_cord_is_no_load(seed: int, index: int) -> None:
+    cfg, sc = _scene(seed, index)
+    image, truth = render(sc, cfg)
+    assert truth["visible_fraction"] == 0.0
+    tracker = Tracker(cfg)
+    hint = _hint(tracker, image, sc)
+    # the premise: without the cord's colour the sheet is taken for the load
+    assert detect(image, cfg.detect, dataclasses.replace(hint, cord_bgr=None)).found
+    msg = tracker.process(Frame(image, 0, 0, attitude=sc.attitude, gimbal_rad=sc.gimbal_rad))
+    assert not msg.valid
+    reject = tracker.last_result.best_reject if tracker.last_result else None
+    assert reject is not None and "weakest: cord_missing" in explain_miss(reject, cfg.detect)

@@ -65,6 +65,7 @@ FACTORS = (
     "outline",
     "shading",
     "sphere",
+    "cord_missing",
     "cord_across",
     "shape",
 )
@@ -460,6 +461,7 @@ GATES: dict[str, tuple[str, str, int]] = {
     "outline": ("outline_raw", "max_outline_mismatch", -1),
     "shading": ("shading_raw", "min_shading", +1),
     "sphere": ("sphere_raw", "", +1),
+    "cord_missing": ("cord_visible_raw", "", -1),
     "cord_across": ("cord_across_raw", "min_cord_across", +1),
 }
 
@@ -1218,6 +1220,21 @@ def _shading_known(params: DetectConfig, hint: Hint | None) -> bool:
     return params.min_shading > 0 and hint is not None and hint.outline_at is not None
 
 
+def _missing_cord_gate(
+    cand: Candidate, image_bgr: np.ndarray, hint: Hint | None, factors: dict[str, float]
+) -> Candidate:
+    """For a candidate whose shading cannot be judged (clipped: a white or bright load in
+    bright light), the cord alone: the factor ``cord_missing`` is 0 when no cord is seen
+    where the ground is sure to show one (:func:`_cord_unseen`), else 1."""
+    if hint is None or hint.cord_bgr is None:
+        return cand
+    unseen, visible = _cord_unseen(cand, image_bgr, hint, factors)
+    f = 1.0 - unseen * visible
+    factors["cord_missing"] = f
+    factors["score"] = cand.score * f
+    return dataclasses.replace(cand, score=cand.score * f, factors=factors)
+
+
 def _shading_gate(
     cand: Candidate,
     image_bgr: np.ndarray,
@@ -1243,7 +1260,7 @@ def _shading_gate(
         factors.update(ellipse_a_px=r, ellipse_b_px=r, ellipse_angle_deg=0.0)
     got = sphere_shading(image_bgr, params, cand.pixel, factors)
     if got is None:
-        return cand
+        return _missing_cord_gate(cand, image_bgr, hint, factors)
     shade, sphere, hidden = got
     judged = params.hsv_hi[2] <= _DARK_V_MAX and hidden < _MAX_HIDDEN
     dim_centre = judged and sphere < _MIN_SPHERE + 4 * _W_SPHERE

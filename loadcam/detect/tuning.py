@@ -222,6 +222,11 @@ def explain_miss(best_reject: dict[str, float], params: DetectConfig) -> str:
             f" (area {raw:.2f} x the expected; detect.size_gate {limit:g} accepts "
             f"{1 / limit:.2f}..{limit:.2f}x)"
         )
+    if gate == "cord_missing":
+        return head + (
+            f" (its shading cannot be judged, and no cord is seen running into it where the "
+            f"ground would show a cord of load.cable_rgb: {raw:.2f} of its path)"
+        )
     if gate == "sphere":
         return head + (
             f" (sphere term {raw:+.3f}: its light falls off towards the centre, where a lit "

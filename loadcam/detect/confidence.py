@@ -23,18 +23,22 @@ FIT = {
     "renderer": "loadcam",
     "seeds": [7, 8, 9, 10, 11, 12],
     "scenes": 6000,
-    "detections": 3642,
-    "wrong": 9,
+    "detections": 3640,
+    "wrong": 28,
 }
 # (mean raw score of an isotonic block, probability right), raw score ascending
 WHOLE: tuple[tuple[float, float], ...] = (
-    (0.5327, 0.8871),
-    (0.8694, 0.9998),
+    (0.4457, 0.5968),
+    (0.7036, 0.9615),
+    (0.8362, 0.9974),
+    (0.8813, 0.9998),
 )
 CUT: tuple[tuple[float, float], ...] = (
-    (0.2452, 0.9267),
-    (0.7943, 0.9939),
-    (0.8809, 0.9986),
+    (0.1111, 0.7903),
+    (0.225, 0.958),
+    (0.7953, 0.9938),
+    (0.8745, 0.9943),
+    (0.9015, 0.9943),
 )
 # END GENERATED
 

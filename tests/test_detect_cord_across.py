@@ -10,6 +10,7 @@ throughout."""
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 
 import numpy as np
 import pytest
@@ -91,15 +92,24 @@ def test_the_cord_is_seen_across_the_load(seed: int, index: int) -> None:
 # -0.63).
 @pytest.mark.parametrize("seed,index", [(8, 879), (10, 671), (13, 59), (12, 618)])
 def test_a_flat_patch_without_the_cords_evidence_is_no_load(seed: int, index: int) -> None:
+    # the premise: without the cord's geometry the patch is taken for the load
+    _rejected_only_with_the_cord(seed, index, "cord_at")
+
+
+def _rejected_only_with_the_cord(seed: int, index: int, without: str) -> Tracker:
+    """Scene ``index`` of ``seed`` (the load out of view): a bare detect() whose hint lacks
+    the cord's ``without`` (``cord_at``, ``cord_bgr``) takes a look-alike for the load; the
+    tracker, with it, does not. Returns the tracker."""
     cfg, sc = _scene(seed, index)
     image, truth = render(sc, cfg)
     assert truth["visible_fraction"] == 0.0
     tracker = Tracker(cfg)
     hint = _hint(tracker, image, sc)
-    # the premise: without the cord's geometry the patch is taken for the load
-    assert detect(image, cfg.detect, dataclasses.replace(hint, cord_at=None)).found
+    lacking: dict[str, Any] = {without: None}
+    assert detect(image, cfg.detect, dataclasses.replace(hint, **lacking)).found
     msg = tracker.process(Frame(image, 0, 0, attitude=sc.attitude, gimbal_rad=sc.gimbal_rad))
     assert not msg.valid
+    return tracker
 
 
 @pytest.mark.parametrize("seed,index", [(10, 671), (13, 59)])
@@ -168,14 +178,8 @@ def test_a_flat_patch_whose_centre_is_not_lit_as_a_spheres_is_no_load(
 # cord's path would show the cord: none is there. Taken for the load by main 2853988.
 @pytest.mark.parametrize("seed,index", [(8, 441), (12, 137)])
 def test_a_clipped_flat_patch_without_its_cord_is_no_load(seed: int, index: int) -> None:
-    cfg, sc = _scene(seed, index)
-    image, truth = render(sc, cfg)
-    assert truth["visible_fraction"] == 0.0
-    tracker = Tracker(cfg)
-    hint = _hint(tracker, image, sc)
     # the premise: without the cord's colour the sheet is taken for the load
-    assert detect(image, cfg.detect, dataclasses.replace(hint, cord_bgr=None)).found
-    msg = tracker.process(Frame(image, 0, 0, attitude=sc.attitude, gimbal_rad=sc.gimbal_rad))
-    assert not msg.valid
+    tracker = _rejected_only_with_the_cord(seed, index, "cord_bgr")
     reject = tracker.last_result.best_reject if tracker.last_result else None
-    assert reject is not None and "weakest: cord_missing" in explain_miss(reject, cfg.detect)
+    assert reject is not None
+    assert "weakest: cord_missing" in explain_miss(reject, tracker.cfg.detect)

@@ -941,6 +941,23 @@ def outline_mismatch(factors: dict[str, float], outline: np.ndarray) -> float | 
     return float(np.linalg.norm(got - want)) / math.sqrt(2.0)
 
 
+def _scaled(cand: Candidate, factors: dict[str, float], f: float) -> Candidate:
+    """``cand`` with its score multiplied by a gate's factor ``f``, and ``factors`` (which
+    record the gate's measures) with the new score."""
+    factors["score"] = cand.score * f
+    return dataclasses.replace(cand, score=cand.score * f, factors=factors)
+
+
+def _ellipse_factors(cand: Candidate) -> dict[str, float]:
+    """A copy of ``cand``'s factors with its fitted ellipse; a rim found in a merged blob
+    has none and gets the circle of its area."""
+    factors = dict(cand.factors) if cand.factors is not None else {}
+    if "ellipse_a_px" not in factors:
+        r = math.sqrt(cand.area_px / math.pi)
+        factors.update(ellipse_a_px=r, ellipse_b_px=r, ellipse_angle_deg=0.0)
+    return factors
+
+
 def _outline_gate(cand: Candidate, params: DetectConfig, hint: Hint | None) -> Candidate:
     """The outline factor on a passing candidate (computed last: it costs a projection):
     the candidate with its score multiplied by it, or unchanged without the geometry. Only
@@ -960,8 +977,7 @@ def _outline_gate(cand: Candidate, params: DetectConfig, hint: Hint | None) -> C
     if params.max_outline_mismatch > 0:
         f = _logistic((params.max_outline_mismatch - d) / _W_OUTLINE)
     factors["outline"] = f
-    factors["score"] = cand.score * f
-    return dataclasses.replace(cand, score=cand.score * f, factors=factors)
+    return _scaled(cand, factors, f)
 
 
 class Shading(NamedTuple):
@@ -1231,8 +1247,7 @@ def _missing_cord_gate(
     unseen, visible = _cord_unseen(cand, image_bgr, hint, factors)
     f = 1.0 - unseen * visible
     factors["cord_missing"] = f
-    factors["score"] = cand.score * f
-    return dataclasses.replace(cand, score=cand.score * f, factors=factors)
+    return _scaled(cand, factors, f)
 
 
 def _shading_gate(
@@ -1254,10 +1269,7 @@ def _shading_gate(
         return cand  # no tracker geometry: a bare detect() call (a drawn test scene)
     if hint is not None and hint.predicted_px is not None and not strict:
         return cand
-    factors = dict(cand.factors) if cand.factors is not None else {}
-    if "ellipse_a_px" not in factors:  # a rim found in a merged blob: a circle
-        r = math.sqrt(cand.area_px / math.pi)
-        factors.update(ellipse_a_px=r, ellipse_b_px=r, ellipse_angle_deg=0.0)
+    factors = _ellipse_factors(cand)
     got = sphere_shading(image_bgr, params, cand.pixel, factors)
     if got is None:
         return _missing_cord_gate(cand, image_bgr, hint, factors)
@@ -1288,8 +1300,7 @@ def _shading_gate(
         factors["sphere_raw"] = sphere
         factors["sphere"] = 1.0 - unseen * _logistic((_MIN_SPHERE - sphere) / _W_SPHERE)
         f *= factors["sphere"]
-    factors["score"] = cand.score * f
-    return dataclasses.replace(cand, score=cand.score * f, factors=factors)
+    return _scaled(cand, factors, f)
 
 
 # The cord across the load (:func:`cord_across`). The cord is tied to the load's top, which
@@ -1399,10 +1410,7 @@ def _cord_across_gate(
         return cand
     if not cord_contrasts(params, hint.cord_bgr):
         return cand
-    factors = dict(cand.factors) if cand.factors is not None else {}
-    if "ellipse_a_px" not in factors:  # a rim found in a merged blob: a circle
-        r = math.sqrt(cand.area_px / math.pi)
-        factors.update(ellipse_a_px=r, ellipse_b_px=r, ellipse_angle_deg=0.0)
+    factors = _ellipse_factors(cand)
     reach = 1.2 * max(factors["ellipse_a_px"], factors["ellipse_b_px"])
     cord = hint.cord_at(cand.pixel[0], cand.pixel[1], reach)
     seen = None if cord is None else cord_across(image_bgr, params, cord, cand.pixel, factors)
@@ -1411,8 +1419,7 @@ def _cord_across_gate(
     f = _logistic((seen - params.min_cord_across) / _W_ACROSS)
     factors["cord_across_raw"] = seen
     factors["cord_across"] = f
-    factors["score"] = cand.score * f
-    return dataclasses.replace(cand, score=cand.score * f, factors=factors)
+    return _scaled(cand, factors, f)
 
 
 def _sphere_gates(

@@ -31,6 +31,7 @@ load:
   shape: "sphere"  # [sphere | box] load shape (renderer)
   cable_diameter_m: 0.003  # [0.0002..0.05] the cable's thickness (renderer; the detector's slit size)
   cable_rgb: [40, 40, 40]  # [0..255] the cable's colour, R G B
+  cable_visible: true  # whether the camera sees the cable (its colour and thickness above); false for a line too thin to show (monofilament) or a scene drawn without one: the detector then takes no evidence from the cord
 detect:
   hsv_lo: [0, 0, 0]  # HSV lower bound
   hsv_hi: [179, 255, 60]  # HSV upper bound

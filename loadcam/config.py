@@ -142,6 +142,12 @@ class LoadConfig:
     cable_rgb: list[int] = key(
         factory=lambda: [40, 40, 40], lo=0, hi=255, length=3, doc="the cable's colour, R G B"
     )
+    cable_visible: bool = key(
+        True,
+        doc="whether the camera sees the cable (its colour and thickness above); false for a "
+        "line too thin to show (monofilament) or a scene drawn without one: the detector then "
+        "takes no evidence from the cord",
+    )
 
 
 @dataclass(frozen=True)

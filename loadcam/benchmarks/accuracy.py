@@ -417,6 +417,8 @@ def synthetic(n: int) -> dict[str, Any]:
     t_report = now_ns()
     for i in range(n):
         cfg, scene = bench_scene(rng, i)
+        # these scenes draw no cable (the variation set does), and the config says so
+        cfg = dataclasses.replace(cfg, load=dataclasses.replace(cfg.load, cable_visible=False))
         image, truth = render(scene, cfg)
         frame = Frame(image, i, 0, attitude=scene.attitude, gimbal_rad=scene.gimbal_rad)
         for model, c in (("pinhole", cfg), ("fov_linear", fov_linear_twin(cfg))):

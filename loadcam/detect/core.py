@@ -1287,8 +1287,9 @@ def _shading_gate(
     raised = 0.0 if strict else need - params.min_shading
     alone = max(need, _NO_CORD_SHADING) + _NO_CORD_RAISE * raised
     missing = max(alone, _MISSING_CORD_SHADING)
-    unseen = 0.0
-    if hint is not None and (shade < missing + 4 * _W_SHADING or dim_centre):
+    unseen = 0.0  # without the cord's geometry (load.cable_visible false) no evidence
+    cord_known = hint is not None and hint.cord_at is not None
+    if hint is not None and cord_known and (shade < missing + 4 * _W_SHADING or dim_centre):
         unseen, visible = _cord_unseen(cand, image_bgr, hint, factors)
         alone += visible * (missing - alone)
         need = unseen * alone + (1.0 - unseen) * need * _CORD_RELIEF

@@ -254,13 +254,14 @@ class Tracker:
             pts = cord_pixels(load, rig, attitude, gimbal, cable_m, reach_px)
             return None if pts is None else np.asarray(pts)
 
+        seen = self.cfg.load.cable_visible  # else the cord is no evidence either way
         return Hint(
             pixel,
             radius if radius > 0 else None,
             radius_at=radius_at,
             outline_at=outline_at,
-            cord_at=cord_at,
-            cord_bgr=self._cord_bgr,
+            cord_at=cord_at if seen else None,
+            cord_bgr=self._cord_bgr if seen else None,
         )
 
     def process(

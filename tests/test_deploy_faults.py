@@ -156,7 +156,15 @@ def flight(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Flight]:
     thread.start()
     f = Flight(tmp, cfg, fc, control, bus, port, statuses, bus.latest("control/state"))
     try:
-        _wait(f.state, 30, f"control/state ({f.log('control')[-300:]})")
+        # a state with the pose the test publishes: the route to the controller is up (an arm
+        # sent before it is lost, or refused without a pose, and never sent again)
+        _wait(
+            lambda: (
+                (s := f.state()) and s.get("pose_ned_m") and "pose_stale" not in s.get("flags", ())
+            ),
+            30,
+            f"control/state with a pose ({f.log('control')[-300:]})",
+        )
         bus.publish("control/mode", {"mode": "position_hold"})
         bus.publish("control/arm", {"arm": True})
         _wait(lambda: fc.armed, 10, "the simulated FC to arm")

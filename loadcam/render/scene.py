@@ -230,6 +230,10 @@ def random_patches(
     return tuple(out)
 
 
+# A nearly round flat thing (a stain, a lid, a plate) seen a little obliquely: its aspect.
+_LID_ASPECT = (0.6, 1.0)
+
+
 def flat_ellipses(
     rng: np.random.Generator,
     centre_ne: tuple[float, float],
@@ -245,20 +249,29 @@ def flat_ellipses(
     out = []
     for _ in range(n):
         dark = int(rng.integers(10, 55))
-        out.append(
-            patch_with_area(
-                "ellipse",
-                disc * float(rng.uniform(0.7, 1.5)),
-                float(rng.uniform(0.6, 1.0)),
-                ne_m=(
-                    centre_ne[0] + float(rng.uniform(-spread_m, spread_m)),
-                    centre_ne[1] + float(rng.uniform(-spread_m, spread_m)),
-                ),
-                angle_rad=float(rng.uniform(0, math.pi)),
-                bgr=(dark, dark, dark + int(rng.integers(0, 8))),
-            )
-        )
+        area, aspect, ne, angle = _flat_draw(rng, disc, _LID_ASPECT, centre_ne, spread_m)
+        bgr = (dark, dark, dark + int(rng.integers(0, 8)))
+        out.append(patch_with_area("ellipse", area, aspect, ne_m=ne, angle_rad=angle, bgr=bgr))
     return tuple(out)
+
+
+def _flat_draw(
+    rng: np.random.Generator,
+    disc_m2: float,
+    aspect: tuple[float, float],
+    centre_ne: tuple[float, float],
+    spread_m: float,
+) -> tuple[float, float, tuple[float, float], float]:
+    """A flat look-alike's draws, in this order: its area (0.7-1.5x ``disc_m2``, the
+    area of the disc that looks as big as the load), aspect (within ``aspect``), place
+    (within ``spread_m`` of ``centre_ne``) and angle."""
+    area = disc_m2 * float(rng.uniform(0.7, 1.5))
+    ratio = float(rng.uniform(*aspect))
+    ne = (
+        centre_ne[0] + float(rng.uniform(-spread_m, spread_m)),
+        centre_ne[1] + float(rng.uniform(-spread_m, spread_m)),
+    )
+    return area, ratio, ne, float(rng.uniform(0, math.pi))
 
 
 # Look-alikes in the load's colour: flat things of its apparent size a user flying a red,
@@ -267,7 +280,6 @@ def flat_ellipses(
 # spans (0.6: the bench's shaded side, ambient 0.55-0.75; 1: full sun), each channel
 # within +-10 % of it (a different paint; a few hue steps, inside the load's +-12).
 LOOKALIKE_KINDS = ("lid", "sheet")
-_LID_ASPECT = (0.6, 1.0)  # a lid or plate seen a little obliquely, as flat_ellipses
 _SHEET_ASPECT = (0.6, 0.8)  # paper, a card, a tile
 _LOOKALIKE_BRIGHTNESS = (0.6, 1.0)
 _LOOKALIKE_CHANNEL_JITTER = 0.1
@@ -290,23 +302,12 @@ def flat_lookalikes(
     out = []
     for _ in range(n):
         kind = str(rng.choice(LOOKALIKE_KINDS))
-        shape, (lo, hi) = ("ellipse", _LID_ASPECT) if kind == "lid" else ("rect", _SHEET_ASPECT)
+        shape, aspect = ("ellipse", _LID_ASPECT) if kind == "lid" else ("rect", _SHEET_ASPECT)
         bright = float(rng.uniform(*_LOOKALIKE_BRIGHTNESS))
         jitter = rng.uniform(-_LOOKALIKE_CHANNEL_JITTER, _LOOKALIKE_CHANNEL_JITTER, 3)
         bgr = tuple(int(min(255.0, c * bright * (1.0 + j))) for c, j in zip(load_bgr, jitter))
-        out.append(
-            patch_with_area(
-                shape,
-                disc * float(rng.uniform(0.7, 1.5)),
-                float(rng.uniform(lo, hi)),
-                ne_m=(
-                    centre_ne[0] + float(rng.uniform(-spread_m, spread_m)),
-                    centre_ne[1] + float(rng.uniform(-spread_m, spread_m)),
-                ),
-                angle_rad=float(rng.uniform(0, math.pi)),
-                bgr=bgr,
-            )
-        )
+        area, ratio, ne, angle = _flat_draw(rng, disc, aspect, centre_ne, spread_m)
+        out.append(patch_with_area(shape, area, ratio, ne_m=ne, angle_rad=angle, bgr=bgr))
     return tuple(out)
 
 

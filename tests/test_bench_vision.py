@@ -7,7 +7,7 @@ import cv2
 import numpy as np
 import pytest
 
-from loadcam.benchmarks.vision import cluttered
+from loadcam.benchmarks.vision import cluttered, full_frame_verdict
 from loadcam.config import DetectConfig
 
 R = 27.0
@@ -37,3 +37,29 @@ def frame(*extra: tuple[str, tuple[int, int], int]) -> np.ndarray:
 )
 def test_cluttered_frames_are_told_from_clean_ones(extra: tuple, want: bool) -> None:
     assert cluttered(frame(*extra), DetectConfig(), R, (float(LOAD[0]), float(LOAD[1]))) is want
+
+
+def _result(all_: float, hsv: float, clean: float | None, cluttered: float | None) -> dict:
+    out: dict = {"ratio_full_vs_baseline": all_, "ratio_full_hsv_vs_baseline_hsv": hsv}
+    for kind, ratio in (("clean", clean), ("cluttered", cluttered)):
+        out[kind] = (
+            {"frames": 0} if ratio is None else {"frames": 5, "ratio_full_vs_baseline": ratio}
+        )
+    return out
+
+
+@pytest.mark.parametrize(
+    ("ratios", "ok", "failed"),
+    [
+        # session 5's run: the median of all frames passed, the cluttered frames did not
+        ((0.87, 0.61, 0.52, 2.84), False, {"cluttered"}),
+        ((0.95, 0.61, 0.50, 0.98), True, set()),
+        ((1.09, 0.61, 0.52, 2.7), False, {"all", "cluttered"}),
+        ((0.9, 1.2, 0.5, 0.9), False, {"hsv"}),
+        ((0.5, 0.6, 0.5, None), True, set()),  # no cluttered frame: that group is not checked
+    ],
+)
+def test_full_frame_target_holds_on_each_group(ratios: tuple, ok: bool, failed: set) -> None:
+    verdict = full_frame_verdict(_result(*ratios))
+    assert verdict["ok_full"] is ok
+    assert {g for g, good in verdict["ok_full_by_group"].items() if not good} == failed

@@ -11,7 +11,10 @@ its hue window, ``HSV_LOAD``), ROI tracking <= 200 µs median at 640x480 (``ROI_
 at other sizes the ROI's speedup over the baseline is given).
 The figures are also given for clean frames (only the load to score) and cluttered ones (a
 blob in the load's colour of at least a quarter of its size besides the load, or merged
-with it: :func:`cluttered`), each against the baseline on the same frames.
+with it: :func:`cluttered`), each against the baseline on the same frames. The full-frame
+target is met only when it holds on every frame, on the clean ones and on the cluttered ones
+(:func:`full_frame_verdict`): the median of all frames alone can sit on the boundary
+between the two groups and pass or fail by where it falls.
 """
 
 from __future__ import annotations
@@ -43,6 +46,8 @@ SIZES = ((640, 480), (1280, 720))
 HSV_LOAD = "red"
 # Issue 10's ROI target, at 640x480 on one core: the median ROI-tracking detect() call.
 ROI_TARGET_US = {(640, 480): 200.0}
+# The frame groups the full-frame target is also checked on, each alone (``cluttered``).
+KINDS = ("clean", "cluttered")
 
 
 def config_for(width: int, height: int) -> Config:
@@ -169,20 +174,36 @@ def bench_size(width: int, height: int, quick: bool) -> dict[str, Any]:
     out: dict[str, Any] = {"frames": len(frames), "found": found}
     out.update(_summary(times))
     med = out["median_us"]
-    out["ok_full"] = (
-        med["detect_full"] <= med["baseline"] and med["detect_full_hsv"] <= med["baseline_hsv"]
-    )
     target = ROI_TARGET_US.get((width, height))
     out["roi_target_us"] = target
     out["ok_roi"] = None if target is None else med["detect_roi"] <= target
     # Clean frames (only the load to score) and cluttered ones (dark distractors of the
     # load's size), each against the baseline timed on the same frames.
-    for kind in ("clean", "cluttered"):
+    for kind in KINDS:
         sel = [i for i, k in enumerate(kinds) if k == kind]
         out[kind] = {"frames": len(sel) // reps}
         if sel:
             out[kind].update(_summary({k: [v[i] for i in sel] for k, v in times.items()}))
+    out.update(full_frame_verdict(out))
     return out
+
+
+def full_frame_verdict(result: dict[str, Any]) -> dict[str, Any]:
+    """Whether full-frame ``detect`` is not slower than the baseline (median ratio <= 1) on
+    all frames, with the HSV range, and on each of the clean and cluttered groups that has
+    frames: ``ok_full`` only when all hold (``ok_full_by_group`` says which). The median of
+    all frames alone passed by where it fell: bench vision's frames were 11 clean ones at
+    x0.5 of the baseline and 13 cluttered ones at x2.7, and two runs on an idle machine gave
+    x0.87 and x1.09 (session 5)."""
+    groups = {
+        "all": result["ratio_full_vs_baseline"],
+        "hsv": result["ratio_full_hsv_vs_baseline_hsv"],
+    }
+    for kind in KINDS:
+        if result.get(kind, {}).get("frames"):
+            groups[kind] = result[kind]["ratio_full_vs_baseline"]
+    ok = {name: ratio <= 1.0 for name, ratio in groups.items()}
+    return {"ok_full": all(ok.values()), "ok_full_by_group": ok}
 
 
 def run(quick: bool = False) -> dict[str, Any]:
@@ -201,10 +222,13 @@ def run(quick: bool = False) -> dict[str, Any]:
                 if r["roi_target_us"] is not None
                 else ""
             )
+            failed = [g for g, ok in r["ok_full_by_group"].items() if not ok]
+            verdict = "met" if r["ok_full"] else f"not met: {', '.join(failed)}"
             print(
                 f"vision: {width}x{height}: baseline {m['baseline']:.0f} µs, full {m['detect_full']:.0f} µs "
-                f"(x{r['ratio_full_vs_baseline']:.2f} of baseline; target <= 1 here and with an HSV "
-                f"range: {'met' if r['ok_full'] else 'not met'}), ROI {m['detect_roi']:.0f} µs "
+                f"(x{r['ratio_full_vs_baseline']:.2f} of baseline; target <= 1 here, with an HSV "
+                f"range and on the clean and the cluttered frames each: {verdict}), "
+                f"ROI {m['detect_roi']:.0f} µs "
                 f"({roi_target}{r['speedup_roi_vs_baseline']:.1f}x faster than the baseline), "
                 f"geometry {m['geometry']:.1f} µs, "
                 f"tracker {m['tracker']:.0f} µs per frame; with an HSV range ({HSV_LOAD} load): baseline "
@@ -215,7 +239,7 @@ def run(quick: bool = False) -> dict[str, Any]:
                 f"{r['mean_us']['detect_full']:.0f} / {r['mean_us']['detect_roi']:.0f} µs",
                 flush=True,
             )
-            for kind in ("clean", "cluttered"):
+            for kind in KINDS:
                 k = r[kind]
                 if not k["frames"]:
                     continue

@@ -410,13 +410,22 @@ def test_roi_miss_falls_back_to_the_full_frame() -> None:
     assert not strict.found and strict.reason == "lost_in_roi" and strict.roi is not None
 
 
-def test_tracking_prefers_the_candidate_nearest_the_prediction() -> None:
+def test_tracking_prefers_the_candidate_nearest_the_prediction(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from loadcam.detect import core
+
     img = disc(disc(ground(17), (200.0, 200.0)), (260.0, 200.0), R * 0.9)
     r = detect(img, DEFAULT, Hint((262.0, 198.0), R))
     assert r.pixel == pytest.approx((260.0, 200.0), abs=0.05)
     assert r.candidates == 1  # tracking stops at the first blob that passes, nearest first
+    # acquiring stops at the first certain candidate, the most textbook blob first: the disc
+    # of the expected radius; every blob scored, the same answer out of two candidates
+    first = detect(img, DEFAULT, HINT)
+    assert first.candidates == 1 and first.pixel == pytest.approx((200.0, 200.0), abs=0.05)
+    monkeypatch.setattr(core, "_CERTAIN_SCORE", math.inf)
     both = detect(img, DEFAULT, HINT)
-    assert both.candidates == 2 and both.pixel == pytest.approx((200.0, 200.0), abs=0.05)
+    assert both.candidates == 2 and both.pixel == first.pixel and both.score == first.score
 
 
 def test_baseline_reports_the_largest_blob_and_detect_rejects_it() -> None:
@@ -519,3 +528,64 @@ def test_the_region_moments_give_the_binary_centroid_bit_for_bit() -> None:
         want, got = cv2.moments(patch, binaryImage=True), _region_moments(patch)
         assert got["m10"] / got["m00"] == want["m10"] / want["m00"]
         assert got["m01"] / got["m00"] == want["m01"] / want["m00"]
+
+
+def test_acquiring_stops_at_a_certain_candidate(monkeypatch: pytest.MonkeyPatch) -> None:
+    """While acquiring, the most textbook blob is scored first and a certain candidate
+    (``core._CERTAIN_SCORE``) ends the search: the dark patches of the load's size elsewhere
+    (a bar, an irregular blob) are not scored, and the answer is the one that scoring them
+    all gives."""
+    from loadcam.detect import core
+
+    img = disc(ground(23), (420.0, 300.0))
+    cv2.rectangle(img, (60, 60), (60 + 70, 60 + 30), DARK, -1)  # a bar of the load's area
+    cv2.fillPoly(img, [np.array([[200, 80], [260, 70], [250, 130], [215, 110]])], DARK)
+    scored: list[int] = []
+    score_blob = core._score_blob
+
+    def spy(*args: object, **kwargs: object) -> object:
+        scored.append(1)
+        return score_blob(*args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(core, "_score_blob", spy)
+    first = detect(img, DEFAULT, HINT)
+    assert first.found and first.score >= core._CERTAIN_SCORE
+    n_first = len(scored)
+    monkeypatch.setattr(core, "_CERTAIN_SCORE", math.inf)
+    scored.clear()
+    every = detect(img, DEFAULT, HINT)
+    assert first.pixel == every.pixel and first.score == every.score
+    assert first.confidence == every.confidence
+    assert n_first == 1 and len(scored) >= 3
+
+
+@pytest.mark.parametrize(
+    ("pixel", "score", "cut", "want"),
+    [
+        ((300.0, 200.0), 0.9, False, True),
+        ((300.0, 200.0), 0.8, False, False),  # not certain
+        ((300.0, 200.0), 0.95, True, False),  # cut by the window's edge: its centre is a fit
+        ((-3.0, 200.0), 0.95, False, False),  # centred outside the image
+    ],
+)
+def test_only_an_uncut_high_scoring_candidate_in_the_image_is_certain(
+    pixel: tuple[float, float], score: float, cut: bool, want: bool
+) -> None:
+    from loadcam.detect import core
+
+    cand = core.Candidate(pixel, 2400.0, 0.99, 0.99, score, cut=cut)
+    assert core._certain(cand, (W, H)) is want
+
+
+def test_coarse_windows_are_the_coarse_boxes_with_their_blobs_sizes() -> None:
+    from loadcam.detect import coarse_boxes, core
+
+    img = disc(disc(ground(24), (150.0, 150.0)), (175.0, 160.0))  # two overlapping discs
+    cv2.rectangle(img, (400, 300), (470, 330), DARK, -1)
+    windows = core.coarse_windows(img, DEFAULT)
+    assert windows is not None
+    assert [box for box, _sizes in windows] == coarse_boxes(img, DEFAULT)
+    sizes = sorted(n for _box, n in windows)
+    assert [len(n) for n in sizes] == [1, 1]
+    bar = next(n[0] for box, n in windows if box[0] > 300)
+    assert bar == pytest.approx((72, 32), abs=4)  # full-size width and height of the bar

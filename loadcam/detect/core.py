@@ -1608,6 +1608,7 @@ def _search(
     out: list[Candidate] = []
     merged: list[tuple[np.ndarray, float]] = []
     tracking = hint is not None and hint.predicted_px is not None
+    acquiring = _acquiring(params, hint)
     if tracking and hint is not None and hint.predicted_px is not None and len(contours) > 1:
         # Nearest the prediction first; the first blob that passes is the answer.
         pu, pv = hint.predicted_px
@@ -1617,9 +1618,14 @@ def _search(
             return (bx + 0.5 * bw - pu) ** 2 + (by + 0.5 * bh - pv) ** 2
 
         contours = sorted(contours, key=distance)
+    elif acquiring and hint is not None and hint.expected_radius_px and len(contours) > 1:
+        expected = hint.expected_radius_px
+        contours = sorted(contours, key=lambda c: _box_key(c, expected))
     for c in contours:
         if tracking and out:
             break
+        if acquiring and out and _certain(out[-1], image_wh):
+            break  # the rest cannot be needed (``_CERTAIN_SCORE``)
         # Cheap gates first, on the outline polygon (most contours are specks or clutter);
         # the pixel moments of the filled blob only for the blobs that pass them.
         pm = cv2.moments(c)
@@ -1729,6 +1735,47 @@ def _recover_merged(
         if tracking:
             break
     return out
+
+
+# While acquiring (a size expected, no prediction) the windows and blobs are searched most
+# textbook first (``_textbook_key``) and the search stops at the first candidate that is
+# certain: uncut, centred in the image, its score after every gate at least _CERTAIN_SCORE.
+# The rest of the frame's blobs (a dark patch of the load's size costs 0.5-4 ms: the robust
+# fit, the tail cut, the merged rim) could change the answer only by scoring higher still.
+# On the tuning seeds 7-18 (our renderer, 300 variation scenes each, Tracker acquiring) no
+# answer changed at 0.88; at 0.85 one did (a white look-alike at 0.870 met before the load,
+# merged with its legs, at 0.895). Textbook loads score 0.89-0.92.
+_CERTAIN_SCORE = 0.88
+
+
+def _acquiring(params: DetectConfig, hint: Hint | None) -> bool:
+    """Whether a search looks for the load by its expected size without a prediction."""
+    return (
+        hint is not None
+        and hint.predicted_px is None
+        and bool(hint.expected_radius_px)
+        and params.size_gate > 0
+    )
+
+
+def _textbook_key(width: float, height: float, radius: float) -> float:
+    """How far a blob's bounding box (``width`` x ``height`` px) is from the box of a disc of
+    the expected ``radius`` (0): |ln| of the box's inscribed ellipse's area over the disc's
+    plus |ln| of its aspect. Orders the acquiring search (cheap: the box alone)."""
+    if width <= 0 or height <= 0:
+        return math.inf
+    return abs(math.log(width * height / (4.0 * radius * radius))) + abs(math.log(width / height))
+
+
+def _box_key(contour: np.ndarray, radius: float) -> float:
+    """:func:`_textbook_key` of a contour's bounding box."""
+    _x, _y, w, h = cv2.boundingRect(contour)
+    return _textbook_key(w, h, radius)
+
+
+def _certain(cand: Candidate, image_wh: tuple[int, int]) -> bool:
+    """Whether an acquiring search can stop at ``cand`` (``_CERTAIN_SCORE``)."""
+    return not cand.cut and cand.score >= _CERTAIN_SCORE and _inside(cand, image_wh)
 
 
 def _inside(cand: Candidate, image_wh: tuple[int, int]) -> bool:
@@ -1880,6 +1927,17 @@ def coarse_boxes(
     """Where the full-resolution search needs to look: boxes (x, y, w, h) around every blob
     of the HSV mask of a half-size copy, widened by a margin that covers the sampling and
     the opening. None when they would cover most of the frame (then search it all)."""
+    windows = coarse_windows(image_bgr, params)
+    return None if windows is None else [box for box, _sizes in windows]
+
+
+# A coarse window: its box (x, y, w, h) and the full-size (w, h) of the half-size blobs in it.
+CoarseWindow = tuple[tuple[int, int, int, int], list[tuple[int, int]]]
+
+
+def coarse_windows(image_bgr: np.ndarray, params: DetectConfig) -> list[CoarseWindow] | None:
+    """:func:`coarse_boxes` with the full-size width and height of the blobs each box holds
+    (for the acquiring search's order, :func:`_textbook_key`)."""
     height, width = image_bgr.shape[:2]
     if width < 64 or height < 64:
         return None
@@ -1892,6 +1950,7 @@ def coarse_boxes(
     margin = 4 + reach
     min_cells = max(1.0, 0.15 * params.min_area_px)
     boxes: list[list[int]] = []
+    sizes: list[list[tuple[int, int]]] = []
     total = 0
     for c in contours:
         x, y, w, h = cv2.boundingRect(c)
@@ -1900,6 +1959,7 @@ def coarse_boxes(
         box = [max(2 * x - margin, 0), max(2 * y - margin, 0)]
         box += [min(2 * (x + w) + margin, width), min(2 * (y + h) + margin, height)]
         boxes.append(box)
+        sizes.append([(2 * w, 2 * h)])
         total += (box[2] - box[0]) * (box[3] - box[1])
         if total > 0.5 * width * height:
             return None
@@ -1911,26 +1971,35 @@ def coarse_boxes(
                 a, b = boxes[i], boxes[j]
                 if a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]:
                     boxes[i] = [min(a[0], b[0]), min(a[1], b[1]), max(a[2], b[2]), max(a[3], b[3])]
-                    del boxes[j]
+                    sizes[i] += sizes[j]
+                    del boxes[j], sizes[j]
                     merged = True
                     break
             if merged:
                 break
-    return [(b[0], b[1], b[2] - b[0], b[3] - b[1]) for b in boxes]
+    return [((b[0], b[1], b[2] - b[0], b[3] - b[1]), n) for b, n in zip(boxes, sizes)]
 
 
 def _search_boxes(
     image_bgr: np.ndarray,
     params: DetectConfig,
     hint: Hint | None,
-    boxes: list[tuple[int, int, int, int]],
+    windows: list[CoarseWindow],
     rejects: list[dict[str, float]] | None = None,
 ) -> tuple[list[Candidate], str]:
     height, width = image_bgr.shape[:2]
     cands: list[Candidate] = []
     merged: list[Merged] = []
     stage = _STAGE["nothing"]
-    for x, y, w, h in boxes:
+    acquiring = _acquiring(params, hint)
+    if acquiring and hint is not None and hint.expected_radius_px:
+        # the window of the most textbook blob first, so that it can stop early
+        # (``_CERTAIN_SCORE``); thresholded only when searched
+        r = hint.expected_radius_px
+        windows = sorted(windows, key=lambda wnd: min(_textbook_key(w, h, r) for w, h in wnd[1]))
+    for (x, y, w, h), _sizes in windows:
+        if acquiring and any(_certain(c, (width, height)) for c in cands):
+            break
         sub = open_mask(threshold(image_bgr[y : y + h, x : x + w], params), params)
         found, reason = _search(
             image_bgr, sub, params, hint, (x, y, w, h), (width, height), merged, rejects
@@ -1986,10 +2055,10 @@ def detect(
                 return DetectResult(
                     False, None, 0.0, "lost_in_roi", window, 0, best_reject=_best(rejects)
                 )
-    boxes = None if return_mask or not params.coarse else coarse_boxes(image_bgr, params)
+    windows = None if return_mask or not params.coarse else coarse_windows(image_bgr, params)
     keep = None
-    if boxes is not None:
-        cands, reason = _search_boxes(image_bgr, params, hint, boxes, rejects)
+    if windows is not None:
+        cands, reason = _search_boxes(image_bgr, params, hint, windows, rejects)
     else:
         mask = open_mask(threshold(image_bgr, params), params)
         cands, reason = _search(

@@ -365,7 +365,8 @@ def test_roi_search_gives_the_full_frame_answer() -> None:
 def test_the_tight_window_gives_the_roi_windows_answer(monkeypatch: pytest.MonkeyPatch) -> None:
     """Tracking looks first in a window hugging the predicted blob (``_tight_search``), for
     fewer pixels; whenever it answers, the answer is the ROI window's, field for field
-    (rendered scenes with the bench's distractors, predictions 3 px to 1.2 R off)."""
+    (rendered scenes with the bench's distractors, predictions 3 px to 1.2 R off; the
+    blob read from the mask when it is alone and hole-free, ``lone``)."""
     from loadcam.benchmarks.vision import _frames
     from loadcam.config import Config
     from loadcam.detect import core
@@ -382,7 +383,7 @@ def test_the_tight_window_gives_the_roi_windows_answer(monkeypatch: pytest.Monke
     answers = []
     for image, truth, _scene in _frames(cfg, 12, seed=5):
         u, v = truth["pixel"]
-        for off in (3.0, 0.3 * R, 1.2 * R):
+        for off in (3.0, 0.1 * R, 1.2 * R):
             hint = Hint((u + off, v - 0.5 * off), R)
             monkeypatch.setattr(core, "_tight_search", spy)
             first = detect(image, cfg.detect, hint)
@@ -589,3 +590,34 @@ def test_coarse_windows_are_the_coarse_boxes_with_their_blobs_sizes() -> None:
     assert [len(n) for n in sizes] == [1, 1]
     bar = next(n[0] for box, n in windows if box[0] > 300)
     assert bar == pytest.approx((72, 32), abs=4)  # full-size width and height of the bar
+
+
+@pytest.mark.parametrize("shape", ["disc", "ellipse", "notched", "speckled"])
+def test_a_lone_hole_free_blob_is_scored_from_the_mask_as_if_drawn(shape: str) -> None:
+    """``_score_blob(lone=True)`` reads the filled blob from the mask (the tight window's only
+    blob, without holes) instead of drawing its outline: the same candidate and factors."""
+    from loadcam.detect import core
+
+    mask = np.zeros((90, 90), np.uint8)
+    if shape == "disc":
+        cv2.circle(mask, (45, 44), 28, 255, -1)
+    elif shape == "ellipse":
+        cv2.ellipse(mask, (44, 45), (30, 21), 35.0, 0, 360, 255, -1)
+    elif shape == "notched":  # a slit and a bite out of the rim
+        cv2.circle(mask, (45, 45), 28, 255, -1)
+        cv2.line(mask, (45, 45), (80, 30), 0, 3)
+        cv2.circle(mask, (22, 60), 8, 0, -1)
+    else:  # the opened mask of a noisy disc
+        rng = np.random.default_rng(3)
+        img = rng.normal(150, 40, (90, 90)).clip(0, 255).astype(np.uint8)
+        cv2.circle(img, (45, 45), 27, 20, -1, cv2.LINE_AA)
+        mask = core.open_mask(np.where(img < 60, 255, 0).astype(np.uint8), DEFAULT)
+    found, levels = cv2.findContours(mask, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE, offset=(200, 100))
+    assert len(found) == 1 and levels[0][0][3] < 0  # alone, no hole
+    c = found[0]
+    pm = cv2.moments(c)
+    est = pm["m00"] + len(c) / 2 + 1
+    args = (mask, c, pm, est, R, (200, 100, 90, 90), (W, H), DEFAULT, Hint((245.0, 145.0), R))
+    drawn = core._score_blob(*args)
+    read = core._score_blob(*args, lone=True)
+    assert drawn == read

@@ -752,12 +752,15 @@ def _score_blob(
     params: DetectConfig,
     hint: Hint | None,
     fit_pts: np.ndarray | None = None,
+    lone: bool = False,
 ) -> tuple[Candidate | None, dict[str, float]]:
     """Score one blob: size x shape x distance to the prediction, each factor a soft gate
     (:func:`_logistic`, 0.5 at the configured gate), so no single measure rejects a view
     whose other measures are textbook. Shape is measured on an ellipse fitted robustly to
     the outline (so a cord's slit, a highlight's notch or a leg's chord do not count) and
-    on the hull. Returns (the candidate or None when no ellipse fits, the factors)."""
+    on the hull. ``lone``: the mask holds this blob alone, without holes, so its pixels are
+    the filled blob (not drawn again). Returns (the candidate or None when no ellipse fits,
+    the factors)."""
     x, y, w, h = cv2.boundingRect(contour)
     x0, y0, ww, wh = window
     lo_x, lo_y = x0, y0  # the window's first column/row is the image edge or the ROI's
@@ -807,9 +810,15 @@ def _score_blob(
             fill = inside / n_ell
             # the blob's pixels (holes filled) outside the ellipse: lobes of a patch (a
             # slit, a notch or a chord only remove pixels; a tail is cut off and rescored)
-            filled = np.zeros(ell.shape, np.uint8)
-            cv2.drawContours(filled, [contour], 0, 255, cv2.FILLED, offset=(-x0 - mx0, -y0 - my0))
-            excess = max(0.0, est_area - cv2.countNonZero(cv2.bitwise_and(filled, ell))) / n_ell
+            if lone:
+                filled, filled_inside = mask[my0:my1, mx0:mx1], inside
+            else:
+                filled = np.zeros(ell.shape, np.uint8)
+                cv2.drawContours(
+                    filled, [contour], 0, 255, cv2.FILLED, offset=(-x0 - mx0, -y0 - my0)
+                )
+                filled_inside = cv2.countNonZero(cv2.bitwise_and(filled, ell))
+            excess = max(0.0, est_area - filled_inside) / n_ell
     hull_area = cv2.contourArea(hull)
     hull_perim = cv2.arcLength(hull, True)
     circ = min(1.0, 4.0 * math.pi * hull_area / hull_perim**2) if hull_perim > 0 else 0.0
@@ -1589,12 +1598,14 @@ def _search(
     merged_out: list[Merged] | None = None,
     rejects: list[dict[str, float]] | None = None,
     contours: Sequence[np.ndarray] | None = None,
+    lone: bool = False,
 ) -> tuple[list[Candidate], str]:
     """Steps 5-6 on one (opened) mask covering ``window`` (x, y, w, h) of the image: the
     candidates that pass every gate, and the reason of the best rejected blob when none does.
     Blobs that may hide a merged load are searched when nothing passed, or handed to
     ``merged_out`` (for the caller to search once every window was seen). ``contours``: the
-    mask's external contours in image coordinates, when the caller has found them."""
+    mask's external contours in image coordinates, when the caller has found them; ``lone``:
+    the mask's only blob, without holes (:func:`_score_blob`)."""
     if contours is None:
         contours, _ = cv2.findContours(
             mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE, offset=(window[0], window[1])
@@ -1657,7 +1668,9 @@ def _search(
         if radius and est_area < math.pi * radius * radius / (2.0 * params.size_gate):
             best_stage = max(best_stage, _STAGE["wrong_size"])  # far too small to score
             continue
-        cand, factors = _score_blob(mask, c, pm, est_area, radius, window, image_wh, params, hint)
+        cand, factors = _score_blob(
+            mask, c, pm, est_area, radius, window, image_wh, params, hint, lone=lone
+        )
         weak = cand is None or cand.score < params.min_score
         if weak and radius and est_area > 0.7 * math.pi * radius * radius and _has_lobes(cand):
             cut_cand = _cut_tails(mask, c, radius, window, image_wh, params, hint)
@@ -1821,9 +1834,11 @@ def roi_window(
 # 2 px beyond, and the ring of background around it). On the recordings the tracker's
 # prediction was within 0.14 R of the load found at the 95th percentile (hard_light, with
 # its exposure jumps: 1.04 R) and the blob's radius 0.54-1.01 R; a tight window that misses
-# costs its search on top of the ROI window's. Only when it has under _TIGHT_MAX_SHARE of
-# the ROI window's pixels is it worth trying.
-_TIGHT_RADII, _TIGHT_PAD_PX = 1.3, 5
+# costs its search on top of the ROI window's. Tracking the recordings, the tight window
+# answered 513 of 738 calls at 1.3 R + 5 px (session 5's), 514 at 1.1 R + 4 px and 1.1 R + 3,
+# 508 at 1.05 R + 4 and 426 at 1.0 R + 4; its threshold and opening cost by the pixel. Only
+# when it has under _TIGHT_MAX_SHARE of the ROI window's pixels is it worth trying.
+_TIGHT_RADII, _TIGHT_PAD_PX = 1.1, 4
 _TIGHT_MAX_SHARE = 0.6
 
 
@@ -1873,7 +1888,10 @@ def _tight_search(
     gx1, gy1 = min(tx + tw + reach, wx + ww), min(ty + th + reach, wy + wh)
     opened = open_mask(threshold(image_bgr[gy0:gy1, gx0:gx1], params), params)
     mask = opened[ty - gy0 : ty - gy0 + th, tx - gx0 : tx - gx0 + tw]
-    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE, offset=(tx, ty))
+    # two levels: the blobs' outlines and their holes' (a hole-free lone blob is its own
+    # filled region: :func:`_score_blob` reads it from the mask instead of drawing it)
+    found, levels = cv2.findContours(mask, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE, offset=(tx, ty))
+    contours = [c for c, link in zip(found, levels[0] if len(found) else ()) if link[3] < 0]
     if len(contours) != 1:
         return None
     # clear of the tight window's sides that are not the image's: the ring of background
@@ -1886,7 +1904,8 @@ def _tight_search(
     if bx < lo_x or by < lo_y or bx + bw > hi_x or by + bh > hi_y:
         return None
     merged: list[Merged] = []  # a merged load's rim search reads beyond the blob: not here
-    cands, _ = _search(image_bgr, mask, params, hint, tight, image_wh, merged, None, contours)
+    lone = len(found) == 1
+    cands, _ = _search(image_bgr, mask, params, hint, tight, image_wh, merged, None, contours, lone)
     if len(cands) != 1 or cands[0].extent is None or not _inside(cands[0], image_wh):
         return None
     ex0, ey0, ex1, ey1 = cands[0].extent

@@ -1891,7 +1891,12 @@ def _tight_search(
     # two levels: the blobs' outlines and their holes' (a hole-free lone blob is its own
     # filled region: :func:`_score_blob` reads it from the mask instead of drawing it)
     found, levels = cv2.findContours(mask, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE, offset=(tx, ty))
-    contours = [c for c, link in zip(found, levels[0] if len(found) else ()) if link[3] < 0]
+    lone = len(found) == 1
+    if lone:
+        contours = found
+    else:  # the outlines without a parent (holes have one)
+        outer = levels[0][:, 3] < 0 if len(found) else ()
+        contours = [c for c, top in zip(found, outer) if top]
     if len(contours) != 1:
         return None
     # clear of the tight window's sides that are not the image's: the ring of background
@@ -1904,7 +1909,6 @@ def _tight_search(
     if bx < lo_x or by < lo_y or bx + bw > hi_x or by + bh > hi_y:
         return None
     merged: list[Merged] = []  # a merged load's rim search reads beyond the blob: not here
-    lone = len(found) == 1
     cands, _ = _search(image_bgr, mask, params, hint, tight, image_wh, merged, None, contours, lone)
     if len(cands) != 1 or cands[0].extent is None or not _inside(cands[0], image_wh):
         return None

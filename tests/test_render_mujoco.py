@@ -16,6 +16,7 @@ from loadcam.render import Scene, render, whole_in_view
 from loadcam.render.mjrender import render_mujoco, unavailable_reason
 from loadcam.track.pipeline import Tracker
 from loadcam.types import Frame
+from tests.test_render_realism import COLUMNS, cord_widths, true_widths
 
 REASON = unavailable_reason()
 pytestmark = pytest.mark.skipif(REASON is not None, reason=f"MuJoCo offscreen: {REASON}")
@@ -71,7 +72,19 @@ def test_both_renderers_count_the_cord_alike(
     for truth in (ours, theirs):
         assert lo <= truth["visible_fraction"] <= hi
         assert truth["visible_fraction"] + truth["cord_hidden_fraction"] > 0.999
-    assert theirs["visible_fraction"] == pytest.approx(ours["visible_fraction"], abs=0.04)
+    # ours drew the cord 1.0-1.4 px too wide (cv2.fillPoly's anti-aliasing) and hid 0.027
+    # more of the load than MuJoCo on the end-on 3 mm scene; its exact coverage: 0.002
+    assert theirs["visible_fraction"] == pytest.approx(ours["visible_fraction"], abs=0.015)
+
+
+@pytest.mark.parametrize("cord_m", [0.002, 0.003, 0.008])
+def test_both_renderers_draw_the_cord_equally_wide(cord_m: float) -> None:
+    """Down every column where it runs from the lens to the load (2-35 px wide), the cord
+    covers the same width in both: MuJoCo's is within 0.25 px of f * d / z (its 2x
+    multisampling and pixel rounding), ours exact (it was 1.0-1.4 px wider than both)."""
+    theirs = cord_widths(render_mujoco, cord_m, COLUMNS)
+    assert theirs == pytest.approx(true_widths(cord_m, COLUMNS), abs=0.3)
+    assert cord_widths(render, cord_m, COLUMNS) == pytest.approx(theirs, abs=0.3)
 
 
 def test_a_small_mujoco_set_with_every_variation() -> None:

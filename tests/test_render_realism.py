@@ -57,6 +57,56 @@ def test_the_cable_has_its_true_width_and_colour() -> None:
     assert not (((plain[..., 2].astype(int) - plain[..., 1].astype(int)) > 150).any())
 
 
+def cord_coverage(img: np.ndarray, bare: np.ndarray) -> np.ndarray:
+    """Each pixel's share of the cord, from the image with and without it: the step from
+    the ground's colour towards the cord's own (the median of the pixels it changes most:
+    where it covers whole pixels, near the lens)."""
+    step = img.astype(float) - bare.astype(float)
+    size = np.linalg.norm(step, axis=2)
+    whole = size >= np.percentile(size[size > 0], 99)
+    cord = np.median(img[whole].astype(float), axis=0)
+    towards = cord[None, None, :] - bare.astype(float)
+    reach = (towards * towards).sum(axis=2)
+    share = (step * towards).sum(axis=2) / np.maximum(reach, 1.0)
+    return np.where(reach > 60.0**2, share, 0.0)  # only where the cord stands out
+
+
+def cord_widths(draw: object, cord_m: float, columns: tuple[int, ...]) -> list[float]:
+    """The cord's width (px, its coverage summed down each column) where it runs along
+    image -x from the camera 5 cm beside the attachment point to a load straight below."""
+    cfg = config()
+    s = Scene(
+        load_ned_m=(0.0, 0.0, 1.0),
+        shadows=False,
+        ambient=1.0,
+        cable=True,
+        cable_diameter_m=cord_m,
+        cable_rgb=(250, 10, 10),
+    )
+    img, _ = draw(s, cfg)  # type: ignore[operator]
+    bare, _ = draw(dataclasses.replace(s, cable=False), cfg)  # type: ignore[operator]
+    share = cord_coverage(img, bare)
+    return [float(share[:, u].sum()) for u in columns]
+
+
+def true_widths(cord_m: float, columns: tuple[int, ...]) -> list[float]:
+    """f * d / z at each column (the cord's axis is at camera x = -0.05 at every depth)."""
+    cfg = config()
+    fx, cx = cfg.camera.camera_matrix[0][0], cfg.camera.camera_matrix[0][2]
+    return [fx * cord_m / (-0.05 / ((u - cx) / fx)) for u in columns]
+
+
+COLUMNS = (100, 150, 200, 240, 270)  # 9 px (2 mm cord) down to 2 px wide near the load
+
+
+@pytest.mark.parametrize("cord_m", [0.002, 0.003, 0.008])
+def test_the_cord_covers_exactly_its_width(cord_m: float) -> None:
+    """A 2-8 mm cord is 2-35 px wide along its length: its coverage down every column is
+    f * d / z (cv2.fillPoly's anti-aliasing drew it 1.0-1.4 px wider)."""
+    got = cord_widths(render, cord_m, COLUMNS)
+    assert got == pytest.approx(true_widths(cord_m, COLUMNS), abs=0.05)
+
+
 def test_a_glossy_load_shows_a_highlight_a_matte_one_does_not() -> None:
     cfg = config()
     s = Scene(load_ned_m=unit((0.1, 0.05, 1.0)), sun_elevation_deg=75.0)

@@ -14,14 +14,16 @@ How a frame is made:
   Pixels whose ray does not meet the ground show a pale sky.
 * **Ground patches** (distractors) and **shadows** (drone, load, objects; along the sun
   direction onto the ground) are polygons on the ground, projected with the geometry's
-  ``pixel_from_ray`` and filled anti-aliased.
+  ``pixel_from_ray`` and filled by their exact pixel coverage (:mod:`loadcam.render.raster`;
+  ``cv2.fillPoly``'s anti-aliasing draws a polygon ~1.4 px wider than it is).
 * **Load and objects**: each pixel's ray (from the cached per-pixel rays, i.e. the geometry's
   ``ray_from_pixel``) is intersected with the sphere (or box); Lambert shading with the sun
   and ambient light; sphere edges anti-aliased by the ray's angular distance to the
   silhouette. Painter's order by distance.
-* **Cable and legs**: cylinders in perspective (:func:`_cylinder_outline`), drawn over the
-  load; the cable's top end is rounded like MuJoCo's capsule, so a cord pointing at the lens
-  shows the disc it would.
+* **Cable and legs**: cylinders in perspective (:func:`_cylinder_outline`), filled by their
+  exact pixel coverage over the load (a 1-4 px cord covers its true width); the cable's top
+  end is rounded like MuJoCo's capsule, so a cord pointing at the lens shows the disc it
+  would.
 * **Imaging**: exposure gain, motion blur, Gaussian noise, JPEG round trip.
 
 Truth: ``pixel`` is the projection of the load centre (``pixel_from_load``, None behind the
@@ -50,12 +52,14 @@ from loadcam.geometry.camera import CameraModel, PinholeCamera, camera_from_conf
 from loadcam.geometry.load import Rig, pixel_from_load, silhouette_rays, swing_from_load
 from loadcam.geometry.mount import camera_position_ned, m3_ned_from_camera, resolve_gimbal
 from loadcam.geometry.rotations import m3_ned_from_body, m3_rot_z
+from loadcam.render.raster import Coverage, polygon_coverage, polygons_coverage, union_coverage
 from loadcam.render.scene import GroundPatch, Scene
 from loadcam.render.texture import TEXEL_M, TILE_PX, ground_texture_2x2
 
 SKY_BGR = (235, 225, 215)
-SHIFT = 4  # fixed-point bits for sub-pixel polygon vertices
+SHIFT = 4  # fixed-point bits for the motion-blur kernel's sub-pixel line
 _SCALE = float(1 << SHIFT)
+_FAR_PX = 1e5  # polygon vertices are clamped this far out (a ground point near the horizon)
 _HORIZON = 0.02  # rays closer than this (sin of elevation) to the horizon show sky
 
 # drone outline (body FRD, m): an X quad, 450 mm motor to motor
@@ -194,15 +198,31 @@ def _project_ground(cc: _CamCache, pose: _Pose, pts_ned: np.ndarray) -> np.ndarr
     return uv
 
 
-def _fill(img: np.ndarray, uv: np.ndarray, color: Any) -> bool:
-    """Fill a sub-pixel polygon (anti-aliased); False when it misses the image."""
+def _coverage(img: np.ndarray, uv: np.ndarray) -> Coverage:
+    """The exact share of each pixel of ``img`` a sub-pixel polygon covers (sparse)."""
     h, w = img.shape[:2]
-    lo, hi = uv.min(axis=0), uv.max(axis=0)
-    if hi[0] < -1 or hi[1] < -1 or lo[0] > w or lo[1] > h:
-        return False
-    p = np.round(np.clip(uv, -1e5, 1e5) * _SCALE).astype(np.int32)
-    cv2.fillPoly(img, [p], color, lineType=cv2.LINE_AA, shift=SHIFT)
-    return True
+    return polygon_coverage(np.clip(uv, -_FAR_PX, _FAR_PX), w, h)
+
+
+def _paint(img: np.ndarray, cov: Coverage, color: Any) -> None:
+    """Blend ``color`` over ``img`` by each covered pixel's share (in place)."""
+    idx, share = cov
+    if not len(idx):
+        return
+    flat = img.view()
+    flat.shape = (-1, 3)  # a view, never a copy
+    under = flat[idx].astype(np.float32)
+    over = np.asarray(color, np.float32).reshape(1, -1)
+    flat[idx] = np.clip(under + share[:, None] * (over - under) + 0.5, 0, 255).astype(np.uint8)
+
+
+def _add_cover(mask: np.ndarray, cov: Coverage) -> None:
+    """Add a shape's coverage to a float32 coverage ``mask`` (0..1) of a union of shapes:
+    the per-pixel maximum (in place)."""
+    idx, share = cov
+    flat = mask.view()
+    flat.shape = (-1,)
+    flat[idx] = np.maximum(flat[idx], share)
 
 
 def _patch_outline(p: GroundPatch, n: int = 48) -> np.ndarray:
@@ -239,7 +259,7 @@ def _draw_patches(
         )
         uv = _project_ground(cc, pose, pts)
         if uv is not None:
-            _fill(img, uv, p.bgr)
+            _paint(img, _coverage(img, uv), p.bgr)
 
 
 # ------------------------------------------------------------------------- shadows
@@ -334,10 +354,10 @@ def _draw_shadows(
         return
     x0, y0 = min(b[0] for _, b in drawn), min(b[1] for _, b in drawn)
     x1, y1 = max(b[2] for _, b in drawn), max(b[3] for _, b in drawn)
-    mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
-    for uv, _ in drawn:
-        _fill(mask, uv - (x0, y0), 255)
-    m = cv2.blur(mask, (3, 3)).astype(np.float32) * ((1.0 - ambient) / 255.0)
+    mask = np.zeros((y1 - y0, x1 - x0), np.float32)
+    rings = [np.clip(uv, -_FAR_PX, _FAR_PX) - (x0, y0) for uv, _ in drawn]
+    _add_cover(mask, polygons_coverage(rings, x1 - x0, y1 - y0))  # one shadow: their union
+    m = cv2.blur(mask, (3, 3)) * (1.0 - ambient)
     sub = img[y0:y1, x0:x1]
     sub[:] = (sub * (1.0 - m)[..., None]).astype(np.uint8)
 
@@ -485,19 +505,17 @@ def _draw_cylinder(
     *,
     round_start: bool = False,
 ) -> None:
-    """Fill a cylinder's outline (anti-aliased); also into ``coverage`` (uint8) if given.
-    ``round_start``: the end at ``a_cam`` is rounded like a capsule's (MuJoCo draws the
-    rope as one), the disc a cord pointing at the lens shows end-on."""
+    """Fill a cylinder's outline (its exact pixel coverage); also into ``coverage`` (float32,
+    0..1) if given. ``round_start``: the end at ``a_cam`` is rounded like a capsule's
+    (MuJoCo draws the rope as one), the disc a cord pointing at the lens shows end-on."""
     colour = tuple(float(min(255.0, max(0.0, c))) for c in bgr)
     outlines = [_cylinder_outline(cc, a_cam, b_cam, radius)]
     if round_start:
         outlines.append(_round_end_outline(cc, a_cam, radius))
-    for outline in outlines:
-        if outline is None:
-            continue
-        _fill(img, outline, colour)
-        if coverage is not None:
-            _fill(coverage, outline, 255)
+    cov = union_coverage([_coverage(img, o) for o in outlines if o is not None])
+    _paint(img, cov, colour)
+    if coverage is not None:
+        _add_cover(coverage, cov)
 
 
 def _round_end_outline(cc: _CamCache, centre_cam: np.ndarray, radius: float) -> np.ndarray | None:
@@ -540,12 +558,12 @@ def _leg_segments(scene: Scene) -> list[tuple[np.ndarray, np.ndarray]]:
 def _hide(
     load_vis: np.ndarray | None, load_box: tuple[int, int, int, int] | None, cover: np.ndarray
 ) -> None:
-    """Take the image-sized coverage ``cover`` (uint8, 255 = opaque) of something nearer
-    than the load out of the load's coverage ``load_vis`` (its box ``load_box``), in place."""
+    """Take the image-sized coverage ``cover`` (float32, 0..1) of something nearer than the
+    load out of the load's coverage ``load_vis`` (its box ``load_box``), in place."""
     if load_vis is None or load_box is None:
         return
     x0, y0, x1, y1 = load_box
-    load_vis *= 1.0 - cover[y0:y1, x0:x1].astype(np.float32) / 255.0
+    load_vis *= 1.0 - cover[y0:y1, x0:x1]
 
 
 # ------------------------------------------------------------------------- render
@@ -786,12 +804,12 @@ def render(scene: Scene, cfg: Config) -> tuple[np.ndarray, dict[str, Any]]:
         lit = scene.ambient + (1.0 - scene.ambient) * 0.8
         bgr = (rgb[2] * lit, rgb[1] * lit, rgb[0] * lit)
         diameter = scene.cable_diameter_m or cfg.load.cable_diameter_m
-        cord = np.zeros((h, w), np.uint8)
+        cord = np.zeros((h, w), np.float32)
         _draw_cylinder(img, cc, a_cam, b_cam, 0.5 * diameter, bgr, cord, round_start=True)
         _hide(load_vis, load_box, cord)
     legs = _leg_segments(scene)
     if legs:
-        hidden = np.zeros((h, w), np.uint8)
+        hidden = np.zeros((h, w), np.float32)
         for top, foot in legs:
             leg = (float(scene.leg_bgr[0]), float(scene.leg_bgr[1]), float(scene.leg_bgr[2]))
             _draw_cylinder(img, cc, pose.to_cam(top), pose.to_cam(foot), 0.008, leg, hidden)

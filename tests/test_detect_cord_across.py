@@ -83,14 +83,15 @@ def test_the_cord_is_seen_across_the_load(seed: int, index: int) -> None:
     assert seen is not None and seen >= 0.9
 
 
-# Flat dark patches of the load's apparent size with the load out of view, taken for the
-# load by main e8bc28b (session 4's detector): 8/879, a light cord, the rim of a patch
-# merged with another (no slit where the cord would cross it); 10/671 and 13/59, a dark
-# cord, whose path runs over a bright ground with no cord on it (shading 0.022 and 0.020,
-# above the 0.02 a candidate without a cord needed); 12/618, a dark cord, the rim of a patch
+# Flat dark patches of the load's apparent size with the load out of view, which detect()
+# takes for the load without the cord's geometry: 8/258, a light cord over a matte black
+# load's look-alike; 10/846 and 13/59, a dark cord, whose path runs over a bright ground
+# with no cord on it (shading 0.010 and 0.021); 12/618, a dark cord, the rim of a patch
 # merged with another (shading 0.25, its light falling off towards the centre: sphere term
-# -0.63).
-@pytest.mark.parametrize("seed,index", [(8, 879), (10, 671), (13, 59), (12, 618)])
+# -0.63). 13/59 and 12/618 were taken by main e8bc28b (session 4's detector), as were 8/879
+# and 10/671, which these replace since session 6: drawn at their true size (no longer
+# ~1.4 px too wide), those patches are not taken even without the cord.
+@pytest.mark.parametrize("seed,index", [(8, 258), (10, 846), (13, 59), (12, 618)])
 def test_a_flat_patch_without_the_cords_evidence_is_no_load(seed: int, index: int) -> None:
     # the premise: without the cord's geometry the patch is taken for the load
     _rejected_only_with_the_cord(seed, index, "cord_at")
@@ -112,7 +113,7 @@ def _rejected_only_with_the_cord(seed: int, index: int, without: str) -> Tracker
     return tracker
 
 
-@pytest.mark.parametrize("seed,index", [(10, 671), (13, 59)])
+@pytest.mark.parametrize("seed,index", [(10, 846), (13, 59)])
 def test_a_missing_cord_is_explained(seed: int, index: int) -> None:
     cfg, sc = _scene(seed, index)
     image, _ = render(sc, cfg)
@@ -176,7 +177,9 @@ def test_a_flat_patch_whose_centre_is_not_lit_as_a_spheres_is_no_load(
 # a white load's colour), the load out of view, in bright light: clipped, so its shading
 # cannot be judged, and a light cord (no slit across white). The dark ground beside the
 # cord's path would show the cord: none is there. Taken for the load by main 2853988.
-@pytest.mark.parametrize("seed,index", [(8, 441), (12, 137)])
+# (7/129 replaces 8/441 since session 6: with the sheet drawn at its true size, 8/441's best
+# candidate is rejected by its fit first, and the cord is no longer what decides.)
+@pytest.mark.parametrize("seed,index", [(7, 129), (12, 137)])
 def test_a_clipped_flat_patch_without_its_cord_is_no_load(seed: int, index: int) -> None:
     # the premise: without the cord's colour the sheet is taken for the load
     tracker = _rejected_only_with_the_cord(seed, index, "cord_bgr")

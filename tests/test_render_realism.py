@@ -6,7 +6,9 @@ OpenCV lens distortion end to end (render -> track -> truth)."""
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -161,6 +163,22 @@ def test_the_cord_hides_what_it_covers_and_the_truth_says_so() -> None:
         assert whole_in_view(truth)
         _, bare = render(dataclasses.replace(s, cable=False), cfg)
         assert bare["visible_fraction"] > 0.999 and bare["cord_hidden_fraction"] == 0.0
+
+
+def test_the_cords_end_over_the_load_is_no_whole_view() -> None:
+    """recorded_frames/hard_light #83: the cord's rounded end (5 cm below the lens on the
+    default mount) lies over the load and hides 14.9 % of it (the detected centre is 11 px
+    off): not a whole view. red #81, the most a cord across the load hides in the
+    recordings (12.4 %), is one."""
+    root = Path(__file__).resolve().parents[1] / "recorded_frames"
+
+    def truth(name: str, seq: int) -> dict[str, float]:
+        lines = (root / name / "meta.jsonl").read_text().splitlines()
+        return dict(json.loads(lines[seq])["truth"])
+
+    end, across = truth("hard_light", 83), truth("red", 81)
+    assert 0.14 < end["cord_hidden_fraction"] < 0.16 and not whole_in_view(end)
+    assert 0.12 < across["cord_hidden_fraction"] < 0.13 and whole_in_view(across)
 
 
 def test_vignetting_white_balance_and_rate_blur() -> None:

@@ -77,11 +77,13 @@ _ROUND_END_POINTS = 48
 # Truth: a frame shows the whole load when this share of its silhouette is in the image and
 # hidden by nothing but its cord (1 less the anti-aliased rim's rounding, as the benchmarks
 # have used since session 1), and at least SEEN_BESIDE_CORD of it is seen: a 2-8 mm cord
-# across the ball hides up to 14 % (our renderer: the variation set's seed 7, median 6 %,
-# max 13.5 %; recorded_frames/red 14.0 %); more is its top end over the load (hard_light
-# #83: 16.7 %, the detected centre 11 px off), an occluder like a leg.
+# across the ball hides up to 12.4 % (our renderer with the cord's exact coverage: the
+# variation set's seed 7, median 5.0 %, max 11.7 %; recorded_frames/red 12.4 %); more is
+# its top end over the load (seed 7: 15.5 % and up; hard_light #83: 14.9 %, the detected
+# centre 11 px off), an occluder like a leg. Halfway between: 13.5 % (0.85 while the cord
+# was drawn 1.4 px too wide: across 14.0 %, the end 16.7 %).
 WHOLE_FRACTION = 0.999
-SEEN_BESIDE_CORD = 0.85
+SEEN_BESIDE_CORD = 0.865
 
 
 @dataclass

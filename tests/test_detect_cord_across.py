@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+import loadcam.detect.core as core
 from loadcam.benchmarks.accuracy import CORDS, colour_thresholds, variation_scenes
 from loadcam.config import Config, DetectConfig
 from loadcam.detect import Hint, detect
@@ -186,3 +187,25 @@ def test_a_clipped_flat_patch_without_its_cord_is_no_load(seed: int, index: int)
     reject = tracker.last_result.best_reject if tracker.last_result else None
     assert reject is not None
     assert "weakest: cord_missing" in explain_miss(reject, tracker.cfg.detect)
+
+
+# White lids of the load's size on a dark ground (the variation set's flat look-alikes of a
+# white load), the load out of view, in bright light: clipped, so only the missing cord can
+# judge them, and it rejects the whole lid. Its rim is then looked for in the lid's blob as a
+# merged load's, and the rim's check left ``cord_missing`` out: main 3055d31 took the rim at
+# score 0 (confidence 0.79, the cut table's floor), as both renderers did on session 5's
+# held-out seed.
+@pytest.mark.parametrize("seed,index", [(7, 129), (7, 803)])
+def test_a_clipped_lids_rim_without_its_cord_is_no_load(
+    seed: int, index: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    cfg, sc = _scene(seed, index)
+    image, truth = render(sc, cfg)
+    assert truth["visible_fraction"] == 0.0
+    frame = Frame(image, 0, 0, attitude=sc.attitude, gimbal_rad=sc.gimbal_rad)
+    assert not Tracker(cfg).process(frame).valid
+    # the premise: with the rim's check as it was, the lid's rim is taken
+    monkeypatch.setattr(core, "_MERGED_RIM_FACTORS", ("shading", "sphere", "cord_across"))
+    tracker = Tracker(cfg)
+    msg = tracker.process(frame)
+    assert msg.valid and tracker.last_result is not None and tracker.last_result.cut

@@ -1708,6 +1708,15 @@ def _search(
 Merged = tuple[np.ndarray, float, tuple[int, int, int, int], np.ndarray]
 
 
+# The sphere gates' factors a rim found in a merged blob must pass (its score is below
+# detect.min_score by design, so the factors judge it alone). ``cord_missing`` judges a
+# clipped rim, whose shading cannot be: before session 6 it was left out, so a white lid's
+# rim with no cord where the ground would show one came through at score 0 (confidence
+# 0.79, the cut table's floor): both renderers' two false detections on the held-out seed
+# 618223 of session 5 (scenes 369 and 803).
+_MERGED_RIM_FACTORS = ("shading", "sphere", "cord_missing", "cord_across")
+
+
 def _recover_merged(
     image_bgr: np.ndarray,
     merged: list[Merged],
@@ -1742,7 +1751,7 @@ def _recover_merged(
         cand = Candidate((mu, mv), math.pi * radius * radius, 0.0, 0.0, score, 1.0, residual, True)
         cand = _sphere_gates(cand, image_bgr, params, hint, strict=True)
         f = cand.factors or {}
-        if min(f.get(k, 1.0) for k in ("shading", "sphere", "cord_across")) < 0.5:
+        if min(f.get(k, 1.0) for k in _MERGED_RIM_FACTORS) < 0.5:
             continue  # a flat patch's lobe, not a sphere
         out.append(cand)
         if tracking:

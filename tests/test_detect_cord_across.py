@@ -209,3 +209,42 @@ def test_a_clipped_lids_rim_without_its_cord_is_no_load(
     tracker = Tracker(cfg)
     msg = tracker.process(frame)
     assert msg.valid and tracker.last_result is not None and tracker.last_result.cut
+
+
+# Flat look-alikes of the load's colour with the load out of view whose shading passes (a
+# blue sheet and lid half in the shade, a white lid in the drone's shadow, a yellow lid):
+# no cord runs into them although the textured ground beside its path would show it. Taken
+# for the load by main 3055d31 (confidence 0.6-0.99).
+@pytest.mark.parametrize("seed,index", [(13, 859), (11, 17), (12, 917)])
+def test_a_flat_patch_whose_cord_is_absent_is_no_load(
+    seed: int, index: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    cfg, sc = _scene(seed, index)
+    image, truth = render(sc, cfg)
+    assert truth["visible_fraction"] == 0.0
+    frame = Frame(image, 0, 0, attitude=sc.attitude, gimbal_rad=sc.gimbal_rad)
+    tracker = Tracker(cfg)
+    assert not tracker.process(frame).valid
+    reject = tracker.last_result.best_reject if tracker.last_result else None
+    assert reject is not None and reject["cord_absent"] < 0.5
+    assert "weakest: cord_absent" in explain_miss(reject, cfg.detect)
+    # the premise: without the rule the patch is taken
+    monkeypatch.setattr(core, "_cord_absent_gate", lambda cand, *args: cand)
+    assert Tracker(cfg).process(frame).valid
+
+
+# Loads whose cord's path runs behind a landing-gear leg from the rim on (a light cord on a
+# blue load): the leg stands out from the cord's greys as the ground would, but it is even,
+# so it is not ground where the cord must show, and the load is found.
+@pytest.mark.parametrize("seed,index", [(11, 514), (14, 510)])
+def test_a_cord_behind_a_leg_is_not_absent(
+    seed: int, index: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    cfg, sc = _scene(seed, index)
+    image, truth = render(sc, cfg)
+    assert truth["visible_fraction"] >= 0.7
+    frame = Frame(image, 0, 0, attitude=sc.attitude, gimbal_rad=sc.gimbal_rad)
+    assert Tracker(cfg).process(frame).valid
+    # the premise: if any ground far from the cord's greys would show it, the load is lost
+    monkeypatch.setattr(core, "_GROUND_TEXTURE", 0.0)
+    assert not Tracker(cfg).process(frame).valid

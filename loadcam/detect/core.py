@@ -66,6 +66,7 @@ FACTORS = (
     "shading",
     "sphere",
     "cord_missing",
+    "cord_absent",
     "cord_across",
     "shape",
 )
@@ -462,6 +463,7 @@ GATES: dict[str, tuple[str, str, int]] = {
     "shading": ("shading_raw", "min_shading", +1),
     "sphere": ("sphere_raw", "", +1),
     "cord_missing": ("cord_visible_raw", "", -1),
+    "cord_absent": ("cord_ground_raw", "", -1),
     "cord_across": ("cord_across_raw", "min_cord_across", +1),
 }
 
@@ -1160,6 +1162,62 @@ def cord_visible(
     return float(np.mean(apart(side_a) & apart(side_b)))
 
 
+# Where the cord must show, whatever the shading (:func:`cord_ground`): the ground on both
+# sides of its path far from its greys (as :func:`cord_visible`) and textured, the grey of a
+# side varying by at least _GROUND_TEXTURE levels (standard deviation) over
+# 2 x _TEXTURE_HALF + 1 samples (14 px). Something between the camera and the cord (a
+# landing-gear leg, the frame; close to the lens, so smooth and out of focus) hides the cord
+# and stands out from its greys as the ground does, but is even. On the tuning seeds 7-18
+# (our renderer, main 3055d31; every candidate the shading gate saw), the sides of a
+# leg were 0.5-0.8 levels, of the ground 1.4-6; of the 6085 loads' candidates, 7 had their
+# cord seen on under 0.2 of its path while the ground beside more than 0.3 of it was far from
+# the cord's greys, all behind a leg, and none once the ground had to be textured (1.0: none
+# from 0.8 to 2.0 either), against 1201 of the 3043 flat patches' candidates.
+_GROUND_TEXTURE = 1.0
+_TEXTURE_HALF = 3
+
+
+def cord_ground(
+    image_bgr: np.ndarray,
+    cord: np.ndarray,
+    centre: tuple[float, float],
+    radius: float,
+    cord_bgr: tuple[int, int, int],
+) -> tuple[float, float] | None:
+    """(seen, ground) along the cord's predicted image, from one sampling: the share of the
+    points where the cord is seen (:func:`cord_seen`) and the share where the ground on both
+    sides is far from every grey the cord can have (:func:`cord_visible`) and textured
+    (``_GROUND_TEXTURE``): there a hanging load's cord cannot be hidden by an even occluder
+    in front of it. None when too little of the cord is in the image."""
+    bands = _cord_bands(image_bgr, cord, centre, radius)
+    if bands is None:
+        return None
+    line, side_a, side_b = bands
+    d1, d2 = line - side_a, line - side_b
+    lighter = np.count_nonzero((d1 > _CORD_CONTRAST) & (d2 > _CORD_CONTRAST))
+    darker = np.count_nonzero((d1 < -_CORD_CONTRAST) & (d2 < -_CORD_CONTRAST))
+    b, g, r = cord_bgr
+    grey = 0.114 * b + 0.587 * g + 0.299 * r  # as cv2.COLOR_BGR2GRAY
+    lo, hi = _CORD_GAIN[0] * grey, min(255.0, _CORD_GAIN[1] * grey)
+    sides = np.stack([side_a, side_b]).astype(np.float64)
+    apart = (sides < lo - _VISIBLE_MARGIN) | (sides > hi + _VISIBLE_MARGIN)
+    ground = apart & (_running_std(sides, _TEXTURE_HALF) >= _GROUND_TEXTURE)
+    return max(lighter, darker) / len(line), float(np.mean(ground[0] & ground[1]))
+
+
+def _running_std(rows: np.ndarray, half: int) -> np.ndarray:
+    """The standard deviation of each row over a window of 2 x ``half`` + 1 samples centred
+    on every sample (the ends repeated), from running sums."""
+    n = 2 * half + 1
+    padded = np.pad(rows, ((0, 0), (half + 1, half)), mode="edge")
+    padded[:, 0] = 0.0
+    s1 = np.cumsum(padded, axis=1)
+    s2 = np.cumsum(padded * padded, axis=1)
+    mean = (s1[:, n:] - s1[:, :-n]) / n
+    var = (s2[:, n:] - s2[:, :-n]) / n - mean * mean
+    return np.sqrt(np.maximum(var, 0.0))
+
+
 # On the tuning seeds (7, 10, 11; 1500 scenes, our renderer with flat ellipses) the loads'
 # shading had 1st percentile 0.02-0.03 but went down to 0.007 for matte loads under a high
 # sun and a bright sky (seed 7 scene 895: the inner disc is evenly lit); the flat patches'
@@ -1207,6 +1265,14 @@ _MISSING_CORD_SHADING = _OFF_SHADING
 _DARK_V_MAX = 128
 _MAX_HIDDEN = 0.02
 _MIN_SPHERE, _W_SPHERE = 0.0, 0.01
+# An absent cord (factor ``cord_absent``, :func:`cord_ground`): seen on under _CORD_ABSENT of
+# its path while textured ground far from its greys lies beside more than _ABSENT_GROUND of
+# it: no shading can make that a hanging load (a flat patch in a shadow's edge or the drone's
+# shadow shows the shading of a sphere: the tuning seeds' flat look-alikes that passed the
+# shading gate with the load out of view had 0.08-0.18). Chosen on the tuning seeds 7-18
+# (numbers at _GROUND_TEXTURE): none of the loads' candidates below 0.2 and above 0.3; two
+# (9/723, 12/330) seen on under 0.3.
+_CORD_ABSENT, _ABSENT_GROUND = 0.2, 0.3
 
 
 def _cord_unseen(
@@ -1256,6 +1322,31 @@ def _missing_cord_gate(
     unseen, visible = _cord_unseen(cand, image_bgr, hint, factors)
     f = 1.0 - unseen * visible
     factors["cord_missing"] = f
+    return _scaled(cand, factors, f)
+
+
+def _cord_absent_gate(
+    cand: Candidate, image_bgr: np.ndarray, hint: Hint | None, strict: bool = False
+) -> Candidate:
+    """The cord-absent factor on a passing candidate while acquiring (with the cord's path
+    and colour): 1 - absent x ground, absent 1 when the cord is seen on under
+    ``_CORD_ABSENT`` of its path, ground 1 when textured ground that would show it lies
+    beside more than ``_ABSENT_GROUND`` of it (soft, :func:`cord_ground`)."""
+    if hint is None or hint.cord_at is None or hint.cord_bgr is None:
+        return cand
+    if hint.predicted_px is not None and not strict:
+        return cand
+    factors = _ellipse_factors(cand)
+    radius = 0.5 * (factors["ellipse_a_px"] + factors["ellipse_b_px"])
+    cord = hint.cord_at(cand.pixel[0], cand.pixel[1], (_CORD_REACH[1] + 0.5) * radius)
+    got = None if cord is None else cord_ground(image_bgr, cord, cand.pixel, radius, hint.cord_bgr)
+    if got is None:
+        return cand
+    seen, ground = got
+    absent = 1.0 - _logistic((seen - _CORD_ABSENT) / _W_CORD)
+    f = 1.0 - absent * _logistic((ground - _ABSENT_GROUND) / _W_CORD)
+    factors["cord_ground_raw"] = ground
+    factors["cord_absent"] = f
     return _scaled(cand, factors, f)
 
 
@@ -1440,9 +1531,13 @@ def _sphere_gates(
     strict: bool = False,
 ) -> Candidate:
     """The gates that tell a hanging sphere from a flat patch of its outline (acquiring):
-    shading (:func:`_shading_gate`), then the cord across it (:func:`_cord_across_gate`)."""
+    shading (:func:`_shading_gate`), the cord absent where it must show
+    (:func:`_cord_absent_gate`), then the cord across it (:func:`_cord_across_gate`)."""
     cand = _shading_gate(cand, image_bgr, params, hint, strict)
     if cand.score < params.min_score and not strict:  # a merged rim's score is below it
+        return cand
+    cand = _cord_absent_gate(cand, image_bgr, hint, strict)
+    if cand.score < params.min_score and not strict:
         return cand
     return _cord_across_gate(cand, image_bgr, params, hint, strict)
 
@@ -1714,7 +1809,7 @@ Merged = tuple[np.ndarray, float, tuple[int, int, int, int], np.ndarray]
 # rim with no cord where the ground would show one came through at score 0 (confidence
 # 0.79, the cut table's floor): both renderers' two false detections on the held-out seed
 # 618223 of session 5 (scenes 369 and 803).
-_MERGED_RIM_FACTORS = ("shading", "sphere", "cord_missing", "cord_across")
+_MERGED_RIM_FACTORS = ("shading", "sphere", "cord_missing", "cord_absent", "cord_across")
 
 
 def _recover_merged(

@@ -227,6 +227,11 @@ def explain_miss(best_reject: dict[str, float], params: DetectConfig) -> str:
             f" (its shading cannot be judged, and no cord is seen running into it where the "
             f"ground would show a cord of load.cable_rgb: {raw:.2f} of its path)"
         )
+    if gate == "cord_absent":
+        return head + (
+            f" (no cord is seen running into it, and the textured ground beside {raw:.2f} of "
+            "its path would show a cord of load.cable_rgb: a flat patch, whatever its shading)"
+        )
     if gate == "sphere":
         return head + (
             f" (sphere term {raw:+.3f}: its light falls off towards the centre, where a lit "

@@ -248,3 +248,30 @@ def test_a_cord_behind_a_leg_is_not_absent(
     # the premise: if any ground far from the cord's greys would show it, the load is lost
     monkeypatch.setattr(core, "_GROUND_TEXTURE", 0.0)
     assert not Tracker(cfg).process(frame).valid
+
+
+# With the load out of view, a white disc cut by the image's edge (a light cord's rounded
+# end near the lens) under 2/3 in the image, no cord seen running into it: not acquired
+# (taken for the load by main 3055d31, confidence 0.99). Loads cut by the edge with at
+# least 70 % of them in view are still found (8/87: 0.73 of the fitted disc in the image,
+# the cord out of the frame).
+def test_a_candidate_mostly_out_of_the_image_is_not_acquired(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    cfg, sc = _scene(17, 101)
+    image, truth = render(sc, cfg)
+    assert truth["visible_fraction"] == 0.0
+    frame = Frame(image, 0, 0, attitude=sc.attitude, gimbal_rad=sc.gimbal_rad)
+    tracker = Tracker(cfg)
+    assert not tracker.process(frame).valid
+    reject = tracker.last_result.best_reject if tracker.last_result else None
+    assert reject is not None and reject["in_image"] < 0.5 and reject["in_image_raw"] < 0.67
+    assert "weakest: in_image" in explain_miss(reject, cfg.detect)
+    cfg_in, sc_in = _scene(8, 87)
+    image_in, truth_in = render(sc_in, cfg_in)
+    assert truth_in["visible_fraction"] >= 0.7
+    load = Frame(image_in, 0, 0, attitude=sc_in.attitude, gimbal_rad=sc_in.gimbal_rad)
+    assert Tracker(cfg_in).process(load).valid
+    # the premise: without the rule the cord's end is taken
+    monkeypatch.setattr(core, "_MIN_IN_IMAGE", 0.0)
+    assert Tracker(cfg).process(frame).valid

@@ -68,6 +68,7 @@ FACTORS = (
     "cord_missing",
     "cord_absent",
     "cord_across",
+    "in_image",
     "shape",
 )
 
@@ -465,6 +466,7 @@ GATES: dict[str, tuple[str, str, int]] = {
     "cord_missing": ("cord_visible_raw", "", -1),
     "cord_absent": ("cord_ground_raw", "", -1),
     "cord_across": ("cord_across_raw", "min_cord_across", +1),
+    "in_image": ("in_image_raw", "", +1),
 }
 
 
@@ -1523,6 +1525,78 @@ def _cord_across_gate(
     return _scaled(cand, factors, f)
 
 
+# Acquiring on most of the disc (factor ``in_image``): a candidate cut by the image's edge
+# with under _MIN_IN_IMAGE of its fitted disc in the image, and no cord seen running into
+# it (``_CORD_SEEN``) or across it (``detect.min_cord_across``), is not acquired (soft,
+# width _W_IN_IMAGE): an arc and a straight edge are a weak hypothesis, which any flat patch
+# at the edge fits, and its shading is judged on part of a disc. The tracker acquires the
+# load once more of it is in view, and a tracked load is followed out to the edge (the gate
+# does not act while tracking). On the tuning seeds 7-18 (our renderer, main 3055d31 with
+# the merged-rim and cord-absent rules) the 409 loads found cut by the edge with >= 70 % in
+# view had 0.725 or more of their fitted disc in the image, the three flat patches taken
+# there with the load out of view 0.54-0.63.
+_MIN_IN_IMAGE, _W_IN_IMAGE = 0.67, 0.01
+# Points spread evenly over the unit disc (rings of equal area, 64 per ring), for the share.
+_DISC_RINGS, _DISC_SPOKES = 16, 64
+
+
+def _unit_disc() -> np.ndarray:
+    r = np.sqrt((np.arange(_DISC_RINGS) + 0.5) / _DISC_RINGS)
+    t = np.linspace(0.0, 2.0 * math.pi, _DISC_SPOKES, endpoint=False)
+    return np.stack([np.outer(r, np.cos(t)).ravel(), np.outer(r, np.sin(t)).ravel()], axis=1)
+
+
+_UNIT_DISC = _unit_disc()
+
+
+def in_image_share(
+    centre: tuple[float, float], factors: dict[str, float], image_wh: tuple[int, int]
+) -> float:
+    """The share of a candidate's fitted ellipse (``ellipse_a_px``, ``_b_px``,
+    ``_angle_deg`` about ``centre``) inside the image."""
+    t = math.radians(factors["ellipse_angle_deg"])
+    c, s = math.cos(t), math.sin(t)
+    a, b = factors["ellipse_a_px"] * _UNIT_DISC[:, 0], factors["ellipse_b_px"] * _UNIT_DISC[:, 1]
+    x, y = centre[0] + a * c - b * s, centre[1] + a * s + b * c
+    w, h = image_wh
+    inside = (x >= -0.5) & (x <= w - 0.5) & (y >= -0.5) & (y <= h - 0.5)
+    return float(np.count_nonzero(inside)) / len(inside)
+
+
+def _in_image_gate(
+    cand: Candidate,
+    image_bgr: np.ndarray,
+    params: DetectConfig,
+    hint: Hint | None,
+    strict: bool = False,
+) -> Candidate:
+    """The in-image factor on a passing candidate cut by the image's edge while acquiring
+    with the cord's geometry (``_MIN_IN_IMAGE``), unless the cord is seen running into it
+    or across it."""
+    if not cand.cut or hint is None or hint.outline_at is None or hint.cord_at is None:
+        return cand  # (without the cord's geometry, as every cord rule: load.cable_visible)
+    if hint.predicted_px is not None and not strict:
+        return cand
+    factors = _ellipse_factors(cand)
+    h, w = image_bgr.shape[:2]
+    share = in_image_share(cand.pixel, factors, (w, h))
+    if share >= _MIN_IN_IMAGE + 4 * _W_IN_IMAGE:
+        return cand
+    if factors.get("cord_across_raw", 0.0) >= params.min_cord_across > 0:
+        return cand
+    seen = factors.get("cord_raw")
+    if seen is None:
+        radius = 0.5 * (factors["ellipse_a_px"] + factors["ellipse_b_px"])
+        cord = hint.cord_at(cand.pixel[0], cand.pixel[1], (_CORD_REACH[1] + 0.5) * radius)
+        seen = None if cord is None else cord_seen(image_bgr, cord, cand.pixel, radius)
+    if seen is not None and seen >= _CORD_SEEN:
+        return cand
+    f = _logistic((share - _MIN_IN_IMAGE) / _W_IN_IMAGE)
+    factors["in_image_raw"] = share
+    factors["in_image"] = f
+    return _scaled(cand, factors, f)
+
+
 def _sphere_gates(
     cand: Candidate,
     image_bgr: np.ndarray,
@@ -1532,14 +1606,19 @@ def _sphere_gates(
 ) -> Candidate:
     """The gates that tell a hanging sphere from a flat patch of its outline (acquiring):
     shading (:func:`_shading_gate`), the cord absent where it must show
-    (:func:`_cord_absent_gate`), then the cord across it (:func:`_cord_across_gate`)."""
+    (:func:`_cord_absent_gate`), the cord across it (:func:`_cord_across_gate`), then, for
+    a candidate cut by the image's edge, the share of its disc in the image
+    (:func:`_in_image_gate`)."""
     cand = _shading_gate(cand, image_bgr, params, hint, strict)
     if cand.score < params.min_score and not strict:  # a merged rim's score is below it
         return cand
     cand = _cord_absent_gate(cand, image_bgr, hint, strict)
     if cand.score < params.min_score and not strict:
         return cand
-    return _cord_across_gate(cand, image_bgr, params, hint, strict)
+    cand = _cord_across_gate(cand, image_bgr, params, hint, strict)
+    if cand.score < params.min_score and not strict:
+        return cand
+    return _in_image_gate(cand, image_bgr, params, hint, strict)
 
 
 def _has_lobes(cand: Candidate | None) -> bool:
@@ -1809,7 +1888,14 @@ Merged = tuple[np.ndarray, float, tuple[int, int, int, int], np.ndarray]
 # rim with no cord where the ground would show one came through at score 0 (confidence
 # 0.79, the cut table's floor): both renderers' two false detections on the held-out seed
 # 618223 of session 5 (scenes 369 and 803).
-_MERGED_RIM_FACTORS = ("shading", "sphere", "cord_missing", "cord_absent", "cord_across")
+_MERGED_RIM_FACTORS = (
+    "shading",
+    "sphere",
+    "cord_missing",
+    "cord_absent",
+    "cord_across",
+    "in_image",
+)
 
 
 def _recover_merged(

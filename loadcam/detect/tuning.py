@@ -232,6 +232,11 @@ def explain_miss(best_reject: dict[str, float], params: DetectConfig) -> str:
             f" (no cord is seen running into it, and the textured ground beside {raw:.2f} of "
             "its path would show a cord of load.cable_rgb: a flat patch, whatever its shading)"
         )
+    if gate == "in_image":
+        return head + (
+            f" ({raw:.2f} of its disc in the image, cut by the edge, and no cord seen running "
+            "into it or across it: acquired once more of it is in view)"
+        )
     if gate == "sphere":
         return head + (
             f" (sphere term {raw:+.3f}: its light falls off towards the centre, where a lit "

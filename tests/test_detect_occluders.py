@@ -123,9 +123,10 @@ def test_mostly_hidden_is_not_a_load_and_the_miss_says_why() -> None:
     r = detect(img, BLACK, Hint(None, R))
     assert not r.found and r.reason == "bad_shape"
     assert r.best_reject is not None and r.best_reject["score"] < BLACK.min_score
-    # (the outline, shading, sphere and cord-across factors are computed only for a blob
-    # that passes the others, and need the tracker's geometry)
-    acquiring = {"shape", "outline", "shading", "sphere", "cord_missing", "cord_across"}
+    # (the outline, shading, sphere and cord factors and the in-image share are computed
+    # only for a blob that passes the others, and need the tracker's geometry)
+    acquiring = {"shape", "outline", "shading", "sphere", "cord_missing", "cord_absent"}
+    acquiring |= {"cord_across", "in_image"}
     assert set(FACTORS) - acquiring <= set(r.best_reject)
 
 

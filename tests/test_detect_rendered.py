@@ -42,6 +42,9 @@ def at_pixel(u: float, v: float) -> tuple[float, float, float]:
 
 
 def scene(u: float, v: float, **kw: object) -> Scene:
+    """The load at pixel (u, v) on its cord, as every real view has it (the detector looks
+    for the cord: ``load.cable_visible``)."""
+    kw = {"cable": True, **kw}
     return Scene(load_ned_m=at_pixel(u, v), noise_sigma=2.0, **kw)  # type: ignore[arg-type]
 
 

@@ -1328,13 +1328,20 @@ def _missing_cord_gate(
 
 
 def _cord_absent_gate(
-    cand: Candidate, image_bgr: np.ndarray, hint: Hint | None, strict: bool = False
+    cand: Candidate,
+    image_bgr: np.ndarray,
+    params: DetectConfig,
+    hint: Hint | None,
+    strict: bool = False,
 ) -> Candidate:
     """The cord-absent factor on a passing candidate while acquiring (with the cord's path
     and colour): 1 - absent x ground, absent 1 when the cord is seen on under
     ``_CORD_ABSENT`` of its path, ground 1 when textured ground that would show it lies
-    beside more than ``_ABSENT_GROUND`` of it (soft, :func:`cord_ground`)."""
-    if hint is None or hint.cord_at is None or hint.cord_bgr is None:
+    beside more than ``_ABSENT_GROUND`` of it (soft, :func:`cord_ground`). Only where the
+    shading gate judges (:func:`_shading_known`)."""
+    if not _shading_known(params, hint) or hint is None:
+        return cand  # as the shading gate: a bare detect() call, or a drawn flat disc
+    if hint.cord_at is None or hint.cord_bgr is None:
         return cand
     if hint.predicted_px is not None and not strict:
         return cand
@@ -1571,10 +1578,12 @@ def _in_image_gate(
     strict: bool = False,
 ) -> Candidate:
     """The in-image factor on a passing candidate cut by the image's edge while acquiring
-    with the cord's geometry (``_MIN_IN_IMAGE``), unless the cord is seen running into it
-    or across it."""
-    if not cand.cut or hint is None or hint.outline_at is None or hint.cord_at is None:
-        return cand  # (without the cord's geometry, as every cord rule: load.cable_visible)
+    with the cord's geometry, where the shading gate judges (``_MIN_IN_IMAGE``), unless the
+    cord is seen running into it or across it."""
+    if not cand.cut or not _shading_known(params, hint) or hint is None:
+        return cand  # as the shading gate: a bare detect() call, or a drawn flat disc
+    if hint.cord_at is None:
+        return cand  # without the cord's geometry, as every cord rule (load.cable_visible)
     if hint.predicted_px is not None and not strict:
         return cand
     factors = _ellipse_factors(cand)
@@ -1612,7 +1621,7 @@ def _sphere_gates(
     cand = _shading_gate(cand, image_bgr, params, hint, strict)
     if cand.score < params.min_score and not strict:  # a merged rim's score is below it
         return cand
-    cand = _cord_absent_gate(cand, image_bgr, hint, strict)
+    cand = _cord_absent_gate(cand, image_bgr, params, hint, strict)
     if cand.score < params.min_score and not strict:
         return cand
     cand = _cord_across_gate(cand, image_bgr, params, hint, strict)

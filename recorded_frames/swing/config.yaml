@@ -41,6 +41,7 @@ mount:
     roll_channel: 6
     pitch_channel: 7
 load:
+  cable_visible: false
   cable_length_m: 1.0
   diameter_m: 0.1
   mass_kg: 0.126

@@ -194,8 +194,9 @@ def test_a_clipped_flat_patch_without_its_cord_is_no_load(seed: int, index: int)
 # judge them, and it rejects the whole lid. Its rim is then looked for in the lid's blob as a
 # merged load's, and the rim's check left ``cord_missing`` out: main 3055d31 took the rim at
 # score 0 (confidence 0.79, the cut table's floor), as both renderers did on session 5's
-# held-out seed.
-@pytest.mark.parametrize("seed,index", [(7, 129), (7, 803)])
+# held-out seed. (7/116 replaces 7/129 since the true-width renderer of session 6, where
+# 7/129's rim is no longer taken even without the rule.)
+@pytest.mark.parametrize("seed,index", [(7, 116), (7, 803)])
 def test_a_clipped_lids_rim_without_its_cord_is_no_load(
     seed: int, index: int, monkeypatch: pytest.MonkeyPatch
 ) -> None:

@@ -62,7 +62,8 @@ CASES = [
     ("off_centre", scene(520.0, 90.0), CFG, True, "ok", 0.3),
     ("edge_70pct", scene(12.0, 240.0), CFG, True, "ok", 1.0),
     ("partly_out_20pct", scene(-18.0, 240.0), CFG, False, None, 0.0),
-    ("out_of_view", scene(-120.0, 240.0), CFG, False, "nothing", 0.0),
+    # (no cord: the cord into a load beyond the edge crosses the view, a blob: bad_shape)
+    ("out_of_view", scene(-120.0, 240.0, cable=False), CFG, False, "nothing", 0.0),
     (
         "bar_of_the_load_area",
         scene(200.0, 200.0, patches=(patch_beside(200, 200, "rect", 0.3),)),

@@ -23,23 +23,20 @@ FIT = {
     "renderer": "loadcam",
     "seeds": [7, 8, 9, 10, 11, 12],
     "scenes": 6000,
-    "detections": 3635,
-    "wrong": 31,
+    "detections": 3582,
+    "wrong": 17,
 }
 # (mean raw score of an isotonic block, probability right), raw score ascending
 WHOLE: tuple[tuple[float, float], ...] = (
-    (0.4778, 0.6613),
-    (0.7016, 0.8846),
-    (0.8316, 0.9969),
-    (0.8814, 0.9994),
-    (0.908, 0.9994),
+    (0.481, 0.6613),
+    (0.8706, 0.9995),
+    (0.908, 0.9995),
 )
 CUT: tuple[tuple[float, float], ...] = (
-    (0.1193, 0.8226),
-    (0.1555, 0.9194),
-    (0.2736, 0.933),
-    (0.8412, 0.9947),
-    (0.8996, 0.9953),
+    (0.1413, 0.9286),
+    (0.2463, 0.9685),
+    (0.8299, 0.9959),
+    (0.8909, 0.9972),
 )
 # END GENERATED
 

@@ -84,6 +84,46 @@ def test_the_cord_is_seen_across_the_load(seed: int, index: int) -> None:
     assert seen is not None and seen >= 0.9
 
 
+# Coloured matte loads at the image edge whose cord leaves the frame at once (none of its
+# path beyond the rim is in the image, so it is not seen running into the load), with shading
+# 0.014-0.017, under the 0.02 a candidate without a cord needs: 8/42 (blue, a light cord),
+# 8/447 (red, a dark cord), 12/528 (orange, a dark cord). Their contrasting cord is seen all
+# the way across them, and that is their cord seen: the need is not raised (it was, and they
+# were missed, `bad_shape`).
+@pytest.mark.parametrize("seed,index", [(8, 42), (8, 447), (12, 528)])
+def test_a_cord_seen_across_the_load_is_its_cord_seen(seed: int, index: int) -> None:
+    cfg, sc = _scene(seed, index)
+    image, truth = render(sc, cfg)
+    assert truth["visible_fraction"] >= 0.7
+    tracker = Tracker(cfg)
+    hint = _hint(tracker, image, sc)
+    assert cord_contrasts(cfg.detect, hint.cord_bgr)
+    msg = tracker.process(Frame(image, 0, 0, attitude=sc.attitude, gimbal_rad=sc.gimbal_rad))
+    assert msg.valid and msg.pixel is not None
+    assert np.hypot(*np.subtract(msg.pixel, truth["pixel"])) < 1.0
+    # the premise: the shading is below what a candidate without its cord needs
+    without = detect(image, cfg.detect, dataclasses.replace(hint, cord_bgr=None))
+    assert not without.found
+    reject = without.best_reject
+    assert reject is not None and reject["cord_unseen"] > 0.5
+    assert reject["shading_raw"] < reject["shading_need"]
+
+
+def test_a_need_lowered_by_the_cord_across_is_explained() -> None:
+    """A candidate whose shading need was lowered by its cord seen across it (none beyond
+    its rim) says so, with the share of its path that showed it."""
+    factors = {
+        "score": 0.1,
+        "shading": 0.2,
+        "shading_raw": 0.004,
+        "shading_need": 0.005,
+        "cord_unseen": 0.03,
+        "cord_on_path_raw": 1.0,
+    }
+    line = explain_miss(factors, Config().detect)
+    assert "weakest: shading" in line and "seen across it (1.00 of its path)" in line
+
+
 # Flat dark patches of the load's apparent size with the load out of view, which detect()
 # takes for the load without the cord's geometry: 8/258, a light cord over a matte black
 # load's look-alike; 10/846 and 13/59, a dark cord, whose path runs over a bright ground

@@ -1400,6 +1400,17 @@ def _shading_gate(
     cord_known = hint is not None and hint.cord_at is not None
     if hint is not None and cord_known and (shade < missing + 4 * _W_SHADING or dim_centre):
         unseen, visible = _cord_unseen(cand, image_bgr, hint, factors)
+        if unseen > 0.5:
+            # not seen beyond the rim (often none of it in view: the load at the image
+            # edge, the cord leaving the frame), but a cord of its contrasting colour seen
+            # all the way across the load is its cord too (unless the ground beside its
+            # path beyond says that it would show there)
+            across = _across(cand, image_bgr, params, hint, factors, _ACROSS_SEEN_SHIFT)
+            if across is not None:
+                seen = _logistic((across - _ACROSS_SEEN) / _W_ACROSS)
+                unseen *= 1.0 - seen * (1.0 - visible)
+                factors["cord_on_path_raw"] = across
+                factors["cord_unseen"] = unseen
         alone += visible * (missing - alone)
         need = unseen * alone + (1.0 - unseen) * need * _CORD_RELIEF
     f = _logistic((shade - need) / _W_SHADING)
@@ -1431,6 +1442,16 @@ _ACROSS_MIN_PX = 5
 _ACROSS_SHIFT = 0.15
 _CORD_SIDE_PX = 2.0
 _W_ACROSS = 0.03
+# A cord seen across the load on its predicted path (:func:`cord_across` at least
+# _ACROSS_SEEN, soft, the path shifted by at most _ACROSS_SEEN_SHIFT x the radius: the cord
+# is tied to the top, so the load's own cord runs there, where another cord over a flat
+# look-alike lying under it crosses it anywhere) is its cord seen: the shading gate's need
+# is then not raised for want of one beyond the rim. On the tuning seeds 7-12 (main
+# b6695b0, every candidate whose cord was not seen beyond its rim, with a contrasting cord,
+# at _ACROSS_SHIFT) the loads' share was >= 0.9 for 172 of 172, the flat patches' (1277) at
+# most 0.74; 17/644's half of a red lid split by the load's dark cord across it, 1.0 at a
+# shift of 0.15, 0.6 at 0.1, 0 at 0.05.
+_ACROSS_SEEN, _ACROSS_SEEN_SHIFT = 0.9, 0.05
 
 
 def cord_contrasts(params: DetectConfig, cord_bgr: tuple[int, int, int] | None) -> bool:
@@ -1450,12 +1471,13 @@ def cord_across(
     cord: np.ndarray,
     centre: tuple[float, float],
     factors: dict[str, float],
+    max_shift: float = _ACROSS_SHIFT,
 ) -> float | None:
     """The share of the points along the cord's predicted image over the load (from its
     first point, the load's top, until it leaves ``_ACROSS_REACH`` of the fitted ellipse)
     that see the cord (out of the HSV range, or another grey than both sides), at the best
-    of the paths shifted up to ``_ACROSS_SHIFT`` x the radius across; None when the stretch
-    has too few points in the image."""
+    of the paths shifted up to ``max_shift`` x the radius across (``_ACROSS_SHIFT``); None when
+    the stretch has too few points in the image."""
     h, w = image_bgr.shape[:2]
     arc = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(cord[:, 0]), np.diff(cord[:, 1])))])
     at = np.arange(0.0, arc[-1], 1.0)
@@ -1476,7 +1498,7 @@ def cord_across(
     tx, ty = cord[-1, 0] - cord[0, 0], cord[-1, 1] - cord[0, 1]
     norm = math.hypot(tx, ty) or 1.0
     nx, ny = -ty / norm, tx / norm  # across the cord
-    reach = max(1, round(_ACROSS_SHIFT * 0.5 * (a + b)))
+    reach = max(1, round(max_shift * 0.5 * (a + b)))
     shift = np.arange(-reach, reach + 1, dtype=float)[:, None]  # paths x samples
     side = 0.5 * width + _CORD_SIDE_PX
     # every path's pixels, in a crop around them: the line (3 across its middle half), sides
@@ -1503,6 +1525,28 @@ def cord_across(
     return float(max(lighter.mean(axis=1).max(), darker.mean(axis=1).max()))
 
 
+def _across(
+    cand: Candidate,
+    image_bgr: np.ndarray,
+    params: DetectConfig,
+    hint: Hint,
+    factors: dict[str, float],
+    max_shift: float = _ACROSS_SHIFT,
+) -> float | None:
+    """:func:`cord_across` for a candidate (``factors`` with its fitted ellipse), the paths
+    shifted up to ``max_shift`` x the radius, or None when the gate is off, the cord's colour may
+    be the load's (:func:`cord_contrasts`) or there is no evidence."""
+    if params.min_cord_across <= 0 or hint.cord_at is None:
+        return None
+    if not cord_contrasts(params, hint.cord_bgr):
+        return None
+    reach = 1.2 * max(factors["ellipse_a_px"], factors["ellipse_b_px"])
+    cord = hint.cord_at(cand.pixel[0], cand.pixel[1], reach)
+    if cord is None:
+        return None
+    return cord_across(image_bgr, params, cord, cand.pixel, factors, max_shift)
+
+
 def _cord_across_gate(
     cand: Candidate,
     image_bgr: np.ndarray,
@@ -1518,12 +1562,8 @@ def _cord_across_gate(
         return cand
     if hint.predicted_px is not None and not strict:
         return cand
-    if not cord_contrasts(params, hint.cord_bgr):
-        return cand
     factors = _ellipse_factors(cand)
-    reach = 1.2 * max(factors["ellipse_a_px"], factors["ellipse_b_px"])
-    cord = hint.cord_at(cand.pixel[0], cand.pixel[1], reach)
-    seen = None if cord is None else cord_across(image_bgr, params, cord, cand.pixel, factors)
+    seen = _across(cand, image_bgr, params, hint, factors)
     if seen is None:
         return cand
     f = _logistic((seen - params.min_cord_across) / _W_ACROSS)

@@ -269,6 +269,9 @@ def _shading_need_why(best_reject: dict[str, float], raised: bool) -> str:
     sphere's, no cord seen running into it (raised), or its cord seen (lowered)."""
     seen = best_reject.get("cord_raw")
     if not raised:
+        if seen is None or seen < 0.45:
+            across = best_reject.get("cord_on_path_raw", math.nan)
+            return f"lowered as its cord is seen across it ({across:.2f} of its path)"
         return f"lowered as its cord is seen ({seen:.2f} of its points)"
     why = []
     if best_reject.get("outline_raw", 0.0) > OFF_OUTLINE:

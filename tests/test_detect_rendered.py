@@ -284,10 +284,11 @@ def test_a_flat_round_patch_of_the_loads_size_is_not_the_sphere() -> None:
 # full disc. 7/366, 8/330 and 8/454 (at the image edge) are found by the rim in the blob's
 # outline; 8/732 and 9/670 by the edges with the slit and highlight allowed.
 # Since session 6 our renderer draws the cord and the patches at their true width (they were
-# ~1.4 px too wide), and the detector misses two of them: 8/454 (at the left edge; fit 0.37
-# of the outline on the ellipse, needs 0.45) and 9/670 (the blob 4.3x the expected area, its
-# thinner light cord's slit no longer cuts it): detector work for the next change, strict so
-# that fixing them shows.
+# ~1.4 px too wide), and the detector missed two of them: 8/454 (at the left edge; fit 0.37
+# of the outline on the ellipse, needs 0.45) and 9/670 (the load inside a big dark disc,
+# 4.3x the expected area: a circle on the disc's outline passed as its rim, the sphere's
+# gates rejected it, and its own rim in the image's edges was not looked for; since session
+# 7 it is, when the outline's rim fails them). 8/454 stays strict, so that fixing it shows.
 _MISSED_SINCE_TRUE_WIDTHS = pytest.mark.xfail(
     strict=True, reason="missed on the true-width cord and patches (session 6), detector work"
 )
@@ -300,7 +301,7 @@ _MISSED_SINCE_TRUE_WIDTHS = pytest.mark.xfail(
         (8, 330),
         pytest.param(8, 454, marks=_MISSED_SINCE_TRUE_WIDTHS),
         (8, 732),
-        pytest.param(9, 670, marks=_MISSED_SINCE_TRUE_WIDTHS),
+        (9, 670),
     ],
 )
 def test_a_black_load_merged_with_a_dark_patch_is_found(seed: int, index: int) -> None:

@@ -1967,9 +1967,14 @@ def _recover_merged(
     min_fill = _EDGE_MIN_FILL if judged else _EDGE_MIN_FILL_UNJUDGED
     for contour, radius, window, mask in merged:
         rim = _circle_by_outline(mask, contour, radius, window, image_wh) if judged else None
+        cand = None
         if rim is not None and rim[2] <= limit:
             (mu, mv), _rad, residual, _arc = rim
-        else:
+            cand = _merged_rim((mu, mv), residual, radius, image_bgr, params, hint)
+        if cand is None:
+            # no rim in the outline, or one the sphere's gates reject (a circle that follows
+            # the patch's outline where the load lies inside it, swallowed, and its own rim
+            # shows only in the image's edges)
             bx, by, bw, bh = cv2.boundingRect(contour)
             found = _circle_by_edges(image_bgr, (bx, by, bw, bh), radius, window)
             if found is None or found[1] > limit:
@@ -1977,16 +1982,32 @@ def _recover_merged(
             (mu, mv), residual = found
             if _filled_share(mask, (mu - window[0], mv - window[1]), 0.8 * radius) < min_fill:
                 continue  # the load is dark all over: its disc lies inside the blob
-        score = 0.25 / (1.0 + min(residual, 10.0))  # below any isolated round blob
-        cand = Candidate((mu, mv), math.pi * radius * radius, 0.0, 0.0, score, 1.0, residual, True)
-        cand = _sphere_gates(cand, image_bgr, params, hint, strict=True)
-        f = cand.factors or {}
-        if min(f.get(k, 1.0) for k in _MERGED_RIM_FACTORS) < 0.5:
-            continue  # a flat patch's lobe, not a sphere
+            cand = _merged_rim((mu, mv), residual, radius, image_bgr, params, hint)
+        if cand is None:
+            continue
         out.append(cand)
         if tracking:
             break
     return out
+
+
+def _merged_rim(
+    centre: tuple[float, float],
+    residual: float,
+    radius: float,
+    image_bgr: np.ndarray,
+    params: DetectConfig,
+    hint: Hint | None,
+) -> Candidate | None:
+    """A rim found in a merged blob (:func:`_recover_merged`) as a candidate, after the
+    sphere's gates (strict), or None when they take it for a flat patch's lobe."""
+    score = 0.25 / (1.0 + min(residual, 10.0))  # below any isolated round blob
+    cand = Candidate(centre, math.pi * radius * radius, 0.0, 0.0, score, 1.0, residual, True)
+    cand = _sphere_gates(cand, image_bgr, params, hint, strict=True)
+    f = cand.factors or {}
+    if min(f.get(k, 1.0) for k in _MERGED_RIM_FACTORS) < 0.5:
+        return None  # a flat patch's lobe, not a sphere
+    return cand
 
 
 # While acquiring (a size expected, no prediction) the windows and blobs are searched most

@@ -23,20 +23,20 @@ FIT = {
     "renderer": "loadcam",
     "seeds": [7, 8, 9, 10, 11, 12],
     "scenes": 6000,
-    "detections": 3582,
+    "detections": 3591,
     "wrong": 17,
 }
 # (mean raw score of an isotonic block, probability right), raw score ascending
 WHOLE: tuple[tuple[float, float], ...] = (
-    (0.481, 0.6613),
-    (0.8706, 0.9995),
+    (0.4699, 0.6613),
+    (0.8707, 0.9995),
     (0.908, 0.9995),
 )
 CUT: tuple[tuple[float, float], ...] = (
-    (0.1413, 0.9286),
-    (0.2463, 0.9685),
-    (0.8299, 0.9959),
-    (0.8909, 0.9972),
+    (0.1409, 0.9306),
+    (0.2463, 0.969),
+    (0.8309, 0.9959),
+    (0.8908, 0.9973),
 )
 # END GENERATED
 

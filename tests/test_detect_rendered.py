@@ -284,22 +284,19 @@ def test_a_flat_round_patch_of_the_loads_size_is_not_the_sphere() -> None:
 # full disc. 7/366, 8/330 and 8/454 (at the image edge) are found by the rim in the blob's
 # outline; 8/732 and 9/670 by the edges with the slit and highlight allowed.
 # Since session 6 our renderer draws the cord and the patches at their true width (they were
-# ~1.4 px too wide), and the detector missed two of them: 8/454 (at the left edge; fit 0.37
-# of the outline on the ellipse, needs 0.45) and 9/670 (the load inside a big dark disc,
-# 4.3x the expected area: a circle on the disc's outline passed as its rim, the sphere's
-# gates rejected it, and its own rim in the image's edges was not looked for; since session
-# 7 it is, when the outline's rim fails them). 8/454 stays strict, so that fixing it shows.
-_MISSED_SINCE_TRUE_WIDTHS = pytest.mark.xfail(
-    strict=True, reason="missed on the true-width cord and patches (session 6), detector work"
-)
-
-
+# ~1.4 px too wide), and the detector missed two of them until session 7: 9/670 (the load
+# inside a big dark disc, 4.3x the expected area: a circle on the disc's outline passed as
+# its rim, the sphere's gates rejected it, and its own rim in the image's edges was not looked
+# for; now it is, when the outline's rim fails them) and 8/454 (at the left edge through the
+# pincushion lens, where the sphere's image is an ellipse of axis ratio 0.83: the outline's
+# rim fitted as a circle had a residual of 1.002 px, over the 1 px limit, and now is fitted
+# with the sphere's shape there: 0.1 px from the truth).
 @pytest.mark.parametrize(
     "seed,index",
     [
         (7, 366),
         (8, 330),
-        pytest.param(8, 454, marks=_MISSED_SINCE_TRUE_WIDTHS),
+        (8, 454),
         (8, 732),
         (9, 670),
     ],

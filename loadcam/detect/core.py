@@ -318,6 +318,8 @@ _RIM_RADII = (0.9, 1.0, 1.1)
 # and a highlight take some of it: two loads of seeds 8 and 9 were at 0.72 and 0.83).
 _EDGE_MIN_FILL = 0.7
 _EDGE_MIN_FILL_UNJUDGED = 0.97  # without the shading gate to check the rim (bare detect())
+# A sphere's projected outline rounder than this (minor / major axis) is fitted as a circle.
+_ROUND_OUTLINE = 0.98
 
 
 def _filled_blob(
@@ -342,7 +344,7 @@ def _circle_by_outline(
     radius: float,
     window: tuple[int, int, int, int],
     image_wh: tuple[int, int],
-) -> tuple[tuple[float, float], float, float, float] | None:
+) -> tuple[tuple[float, float], float, float, float, np.ndarray] | None:
     """Find a disc of about ``radius`` px in a blob that is more than the load (the load
     merged with a dark rectangle, a cross or a big disc, often with a cord's slit and a
     highlight as well): the blob's outline follows the load's rim where the load meets the
@@ -350,7 +352,8 @@ def _circle_by_outline(
     its normal; around the strongest vote the outline points on a circle, facing it, are
     fitted with a circle. It must follow ``_RIM_MIN_ARC`` of the circle (the sectors inside
     the window) and the filled blob must cover ``_RIM_MIN_COVER`` of its disc. Returns
-    (centre, radius, RMS residual px, arc share) in image pixels, or None."""
+    (centre, radius, RMS residual px, arc share, the rim's outline points) in image
+    pixels, or None."""
     if radius < 4:
         return None
     x0, y0 = window[0], window[1]
@@ -430,7 +433,38 @@ def _circle_by_outline(
         return None
     res = np.hypot(p[sel, 0] - cx, p[sel, 1] - cy) - rad
     rms = float(np.sqrt(np.mean(res * res)))
-    return (cx + x0 + px0, cy + y0 + py0), rad, rms, arc
+    return (cx + x0 + px0, cy + y0 + py0), rad, rms, arc, p[sel] + (x0 + px0, y0 + py0)
+
+
+def _sphere_rim(
+    rim: np.ndarray, outline: np.ndarray | None
+) -> tuple[tuple[float, float], float] | None:
+    """The centre and RMS residual (px) of the outline points ``rim`` fitted with the
+    shape of ``outline`` (the sphere's projected outline there, ``Hint.outline_at``): a
+    circle fitted where that ellipse is mapped to a circle of the same area. Off the image
+    centre, and more so through a pincushion lens, the sphere's image is an ellipse (axis
+    ratio 0.83 at the image's side), which a circle does not follow. None when the outline
+    is unknown or all but round (the circle's fit stands)."""
+    if outline is None or len(outline) < 5:
+        return None
+    (_ox, _oy), (da, db), angle = cv2.fitEllipseDirect(np.asarray(outline, np.float32))
+    if not (da > 0 and db > 0) or min(da, db) > _ROUND_OUTLINE * max(da, db):
+        return None
+    t = math.radians(angle)
+    c, s = math.cos(t), math.sin(t)
+    g = math.sqrt(da * db)
+    ka, kb = g / da, g / db  # along the ellipse's two axes: to the circle of its area
+    q = np.asarray(rim, np.float64)
+    mx, my = float(q[:, 0].mean()), float(q[:, 1].mean())
+    dx, dy = q[:, 0] - mx, q[:, 1] - my
+    u, v = ka * (dx * c + dy * s), kb * (dy * c - dx * s)
+    circle = _circle_fit(np.stack([u, v], axis=1))
+    if circle is None:
+        return None
+    cu, cv, rad = circle
+    res = np.hypot(u - cu, v - cv) - rad
+    cu, cv = cu / ka, cv / kb  # back to the image
+    return (mx + cu * c - cv * s, my + cu * s + cv * c), float(np.sqrt(np.mean(res * res)))
 
 
 def _filled_share(mask: np.ndarray, centre: tuple[float, float], radius: float) -> float:
@@ -1968,8 +2002,14 @@ def _recover_merged(
     for contour, radius, window, mask in merged:
         rim = _circle_by_outline(mask, contour, radius, window, image_wh) if judged else None
         cand = None
+        if rim is not None and hint is not None and hint.outline_at is not None:
+            # the rim fitted with the sphere's own shape there when that follows it closer
+            # than the circle (the blob's outline may also follow the patch's)
+            shaped = _sphere_rim(rim[4], hint.outline_at(*rim[0]))
+            if shaped is not None and shaped[1] < rim[2]:
+                rim = (shaped[0], rim[1], shaped[1], rim[3], rim[4])
         if rim is not None and rim[2] <= limit:
-            (mu, mv), _rad, residual, _arc = rim
+            (mu, mv), _rad, residual, _arc, _pts = rim
             cand = _merged_rim((mu, mv), residual, radius, image_bgr, params, hint)
         if cand is None:
             # no rim in the outline, or one the sphere's gates reject (a circle that follows

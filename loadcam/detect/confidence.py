@@ -23,7 +23,7 @@ FIT = {
     "renderer": "loadcam",
     "seeds": [7, 8, 9, 10, 11, 12],
     "scenes": 6000,
-    "detections": 3591,
+    "detections": 3594,
     "wrong": 17,
 }
 # (mean raw score of an isotonic block, probability right), raw score ascending
@@ -33,8 +33,8 @@ WHOLE: tuple[tuple[float, float], ...] = (
     (0.908, 0.9995),
 )
 CUT: tuple[tuple[float, float], ...] = (
-    (0.1409, 0.9306),
-    (0.2463, 0.969),
+    (0.1613, 0.9194),
+    (0.2517, 0.9711),
     (0.8309, 0.9959),
     (0.8908, 0.9973),
 )

@@ -1166,7 +1166,12 @@ def cord_seen(
     bands = _cord_bands(image_bgr, cord, centre, radius)
     if bands is None:
         return None
-    line, side_a, side_b = bands
+    return _line_share(*bands)
+
+
+def _line_share(line: np.ndarray, side_a: np.ndarray, side_b: np.ndarray) -> float:
+    """The share of the samples where the cord's line is lighter than both sides by more
+    than ``_CORD_CONTRAST``, or darker than both, whichever more samples show."""
     d1, d2 = line - side_a, line - side_b
     lighter = np.count_nonzero((d1 > _CORD_CONTRAST) & (d2 > _CORD_CONTRAST))
     darker = np.count_nonzero((d1 < -_CORD_CONTRAST) & (d2 < -_CORD_CONTRAST))
@@ -1229,16 +1234,13 @@ def cord_ground(
     if bands is None:
         return None
     line, side_a, side_b = bands
-    d1, d2 = line - side_a, line - side_b
-    lighter = np.count_nonzero((d1 > _CORD_CONTRAST) & (d2 > _CORD_CONTRAST))
-    darker = np.count_nonzero((d1 < -_CORD_CONTRAST) & (d2 < -_CORD_CONTRAST))
     b, g, r = cord_bgr
     grey = 0.114 * b + 0.587 * g + 0.299 * r  # as cv2.COLOR_BGR2GRAY
     lo, hi = _CORD_GAIN[0] * grey, min(255.0, _CORD_GAIN[1] * grey)
     sides = np.stack([side_a, side_b]).astype(np.float64)
     apart = (sides < lo - _VISIBLE_MARGIN) | (sides > hi + _VISIBLE_MARGIN)
     ground = apart & (_running_std(sides, _TEXTURE_HALF) >= _GROUND_TEXTURE)
-    return max(lighter, darker) / len(line), float(np.mean(ground[0] & ground[1]))
+    return _line_share(line, side_a, side_b), float(np.mean(ground[0] & ground[1]))
 
 
 def _running_std(rows: np.ndarray, half: int) -> np.ndarray:

@@ -51,8 +51,11 @@ KINDS = ("clean", "cluttered")
 
 
 def config_for(width: int, height: int) -> Config:
-    """The default camera scaled to another resolution (same horizontal field of view)."""
+    """The default camera scaled to another resolution (same horizontal field of view). The
+    bench's scenes draw no cable, and the config says so (``load.cable_visible``: else the
+    tracker looks for a cord that is not there and loses loads while acquiring)."""
     cfg = Config()
+    cfg = dataclasses.replace(cfg, load=dataclasses.replace(cfg.load, cable_visible=False))
     k = cfg.camera.camera_matrix
     s = width / cfg.camera.image_size[0]
     fx = k[0][0] * s

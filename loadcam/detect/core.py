@@ -1192,15 +1192,18 @@ def cord_visible(
     bands = _cord_bands(image_bgr, cord, centre, radius)
     if bands is None:
         return None
+    _, side_a, side_b = bands
+    apart = _apart_from_cord(np.stack([side_a, side_b]), cord_bgr)
+    return float(np.mean(apart[0] & apart[1]))
+
+
+def _apart_from_cord(sides: np.ndarray, cord_bgr: tuple[int, int, int]) -> np.ndarray:
+    """Where grey levels ``sides`` are more than ``_VISIBLE_MARGIN`` from every grey a cord
+    of ``cord_bgr`` can have (its colour at ``_CORD_GAIN[0]`` to ``[1]`` x)."""
     b, g, r = cord_bgr
     grey = 0.114 * b + 0.587 * g + 0.299 * r  # as cv2.COLOR_BGR2GRAY
     lo, hi = _CORD_GAIN[0] * grey, min(255.0, _CORD_GAIN[1] * grey)
-    _, side_a, side_b = bands
-
-    def apart(side: np.ndarray) -> np.ndarray:
-        return (side < lo - _VISIBLE_MARGIN) | (side > hi + _VISIBLE_MARGIN)
-
-    return float(np.mean(apart(side_a) & apart(side_b)))
+    return (sides < lo - _VISIBLE_MARGIN) | (sides > hi + _VISIBLE_MARGIN)
 
 
 # Where the cord must show, whatever the shading (:func:`cord_ground`): the ground on both
@@ -1234,12 +1237,9 @@ def cord_ground(
     if bands is None:
         return None
     line, side_a, side_b = bands
-    b, g, r = cord_bgr
-    grey = 0.114 * b + 0.587 * g + 0.299 * r  # as cv2.COLOR_BGR2GRAY
-    lo, hi = _CORD_GAIN[0] * grey, min(255.0, _CORD_GAIN[1] * grey)
     sides = np.stack([side_a, side_b]).astype(np.float64)
-    apart = (sides < lo - _VISIBLE_MARGIN) | (sides > hi + _VISIBLE_MARGIN)
-    ground = apart & (_running_std(sides, _TEXTURE_HALF) >= _GROUND_TEXTURE)
+    ground = _apart_from_cord(sides, cord_bgr)
+    ground &= _running_std(sides, _TEXTURE_HALF) >= _GROUND_TEXTURE
     return _line_share(line, side_a, side_b), float(np.mean(ground[0] & ground[1]))
 
 

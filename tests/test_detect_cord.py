@@ -14,7 +14,7 @@ import pytest
 from loadcam.benchmarks.accuracy import variation_scenes
 from loadcam.config import Config
 from loadcam.detect import detect
-from loadcam.detect.core import _CORD_SEEN, cord_seen
+from loadcam.detect.core import CORD_SEEN, cord_seen
 from loadcam.detect.tuning import explain_miss
 from loadcam.geometry import Rig, camera_from_config, cord_pixels, load_in_camera
 from loadcam.render import Scene, render
@@ -80,7 +80,7 @@ def test_the_cord_is_seen_where_the_geometry_puts_it(seed: int, index: int) -> N
     """Loads in view (a dark cord on a black load, one widening to the image edge, a light
     cord on a white load): at the true load's pixel the cord's predicted image is a line that
     stands out from the ground; render the same scene without the cord and it is not seen
-    (below the share the detector takes for a cord, ``_CORD_SEEN``)."""
+    (below the share the detector takes for a cord, ``CORD_SEEN``)."""
     cfg, sc = _scene(seed, index)
     image, truth = render(sc, cfg)
     bare, _ = render(dataclasses.replace(sc, cable=False), cfg)
@@ -94,7 +94,7 @@ def test_the_cord_is_seen_where_the_geometry_puts_it(seed: int, index: int) -> N
     assert cord is not None
     with_cord, without = cord_seen(image, cord, (u, v), r), cord_seen(bare, cord, (u, v), r)
     assert with_cord is not None and without is not None
-    assert with_cord >= 0.8 and without < _CORD_SEEN
+    assert with_cord >= 0.8 and without < CORD_SEEN
 
 
 def test_the_cords_image_starts_at_the_top_of_the_load() -> None:

@@ -73,6 +73,10 @@ FACTORS = (
 )
 
 
+# The type of Hint.cord_at (below).
+CordAt = Callable[[float, float, float], np.ndarray | None]
+
+
 @dataclass(frozen=True)
 class Hint:
     """What the tracker knows before looking: the predicted pixel of the load (tracking),
@@ -89,7 +93,7 @@ class Hint:
     outline_at: Callable[[float, float], np.ndarray | None] | None = None
     # cord_at(u, v, reach_px): the cord's image (N x 3: u, v, width px) from a load seen at
     # (u, v) towards the attachment point, out to about reach_px (:func:`cord_seen`).
-    cord_at: Callable[[float, float, float], np.ndarray | None] | None = None
+    cord_at: CordAt | None = None
     # the cord's colour (B, G, R; ``load.cable_rgb``), for the cord-across gate
     # (``detect.min_cord_across``); None if unknown.
     cord_bgr: tuple[int, int, int] | None = None
@@ -1270,7 +1274,7 @@ _OFF_SHADING = 0.04
 
 
 # The cord as a depth cue: a load hangs on its cord, a flat patch on the ground has none
-# running into it. A candidate with no cord seen (:func:`cord_seen` below _CORD_SEEN, or
+# running into it. A candidate with no cord seen (:func:`cord_seen` below CORD_SEEN, or
 # none of the cord's image to check) needs at least _NO_CORD_SHADING, and an outline off
 # the sphere's raises its need _NO_CORD_RAISE times as much again; one whose cord is seen
 # needs _CORD_RELIEF x the shading it would otherwise. On the tuning seeds 8-12 (5000
@@ -1280,7 +1284,7 @@ _OFF_SHADING = 0.04
 # scenes, main 9f557b5) this took the false detections from 25 to 9 of 1754, the misses in
 # view 15 to 15 of 3418 (without the raise: 13 and 15; the raise for a merged rim's need
 # too: 8 and 20; at 0.5: 10 and 19 with it).
-_CORD_SEEN, _W_CORD = 0.45, 0.05
+CORD_SEEN, _W_CORD = 0.45, 0.05
 _NO_CORD_SHADING = 0.02
 _CORD_RELIEF = 0.5
 _NO_CORD_RAISE = 1.0
@@ -1313,26 +1317,35 @@ _MIN_SPHERE, _W_SPHERE = 0.0, 0.01
 _CORD_ABSENT, _ABSENT_GROUND = 0.2, 0.3
 
 
+def _cord_beyond(
+    cord_at: CordAt, cand: Candidate, factors: dict[str, float]
+) -> tuple[np.ndarray | None, float]:
+    """The cord's predicted image from the candidate's top out past the stretch beyond its
+    rim that the cord rules sample (``_CORD_REACH``), and the candidate's mean radius (px,
+    of its fitted ellipse in ``factors``)."""
+    radius = 0.5 * (factors["ellipse_a_px"] + factors["ellipse_b_px"])
+    return cord_at(cand.pixel[0], cand.pixel[1], (_CORD_REACH[1] + 0.5) * radius), radius
+
+
 def _cord_unseen(
     cand: Candidate, image_bgr: np.ndarray, hint: Hint, factors: dict[str, float]
 ) -> tuple[float, float]:
     """(unseen, visible): unseen is 1 when no cord is seen running into the candidate (or
-    none can be checked), 0 when it is (soft, :func:`cord_seen` against ``_CORD_SEEN``);
+    none can be checked), 0 when it is (soft, :func:`cord_seen` against ``CORD_SEEN``);
     visible is 1 when the ground beside the cord's path is sure to show a cord of
     ``Hint.cord_bgr`` (soft, :func:`cord_visible` against ``_CORD_VISIBLE``), else 0.
     Records them (``cord_unseen``, ``cord_visible``) and the raw shares (``cord_raw``,
     ``cord_visible_raw``) in ``factors``."""
     if hint.cord_at is None:
         return 0.0, 0.0  # no geometry for the cord: no evidence either way
-    radius = 0.5 * (factors["ellipse_a_px"] + factors["ellipse_b_px"])
-    cord = hint.cord_at(cand.pixel[0], cand.pixel[1], (_CORD_REACH[1] + 0.5) * radius)
+    cord, radius = _cord_beyond(hint.cord_at, cand, factors)
     seen = None if cord is None else cord_seen(image_bgr, cord, cand.pixel, radius)
     unseen = visible = 0.0
     if seen is None:
         unseen = 1.0
     else:
         factors["cord_raw"] = seen
-        unseen = 1.0 - _logistic((seen - _CORD_SEEN) / _W_CORD)
+        unseen = 1.0 - _logistic((seen - CORD_SEEN) / _W_CORD)
         if cord is not None and hint.cord_bgr is not None and unseen > 0.5:
             ground = cord_visible(image_bgr, cord, cand.pixel, radius, hint.cord_bgr)
             if ground is not None:
@@ -1382,8 +1395,7 @@ def _cord_absent_gate(
     if hint.predicted_px is not None and not strict:
         return cand
     factors = _ellipse_factors(cand)
-    radius = 0.5 * (factors["ellipse_a_px"] + factors["ellipse_b_px"])
-    cord = hint.cord_at(cand.pixel[0], cand.pixel[1], (_CORD_REACH[1] + 0.5) * radius)
+    cord, radius = _cord_beyond(hint.cord_at, cand, factors)
     got = None if cord is None else cord_ground(image_bgr, cord, cand.pixel, radius, hint.cord_bgr)
     if got is None:
         return cand
@@ -1610,7 +1622,7 @@ def _cord_across_gate(
 
 # Acquiring on most of the disc (factor ``in_image``): a candidate cut by the image's edge
 # with under _MIN_IN_IMAGE of its fitted disc in the image, and no cord seen running into
-# it (``_CORD_SEEN``) or across it (``detect.min_cord_across``), is not acquired (soft,
+# it (``CORD_SEEN``) or across it (``detect.min_cord_across``), is not acquired (soft,
 # width _W_IN_IMAGE): an arc and a straight edge are a weak hypothesis, which any flat patch
 # at the edge fits, and its shading is judged on part of a disc. The tracker acquires the
 # load once more of it is in view, and a tracked load is followed out to the edge (the gate
@@ -1671,10 +1683,9 @@ def _in_image_gate(
         return cand
     seen = factors.get("cord_raw")
     if seen is None:
-        radius = 0.5 * (factors["ellipse_a_px"] + factors["ellipse_b_px"])
-        cord = hint.cord_at(cand.pixel[0], cand.pixel[1], (_CORD_REACH[1] + 0.5) * radius)
+        cord, radius = _cord_beyond(hint.cord_at, cand, factors)
         seen = None if cord is None else cord_seen(image_bgr, cord, cand.pixel, radius)
-    if seen is not None and seen >= _CORD_SEEN:
+    if seen is not None and seen >= CORD_SEEN:
         return cand
     f = _logistic((share - _MIN_IN_IMAGE) / _W_IN_IMAGE)
     factors["in_image_raw"] = share

@@ -17,6 +17,7 @@ import numpy as np
 
 from loadcam.config import DetectConfig
 from loadcam.detect.core import (
+    CORD_SEEN,
     FACTORS,
     GATES,
     OFF_OUTLINE,
@@ -269,7 +270,7 @@ def _shading_need_why(best_reject: dict[str, float], raised: bool) -> str:
     sphere's, no cord seen running into it (raised), or its cord seen (lowered)."""
     seen = best_reject.get("cord_raw")
     if not raised:
-        if seen is None or seen < 0.45:
+        if seen is None or seen < CORD_SEEN:
             across = best_reject.get("cord_on_path_raw", math.nan)
             return f"lowered as its cord is seen across it ({across:.2f} of its path)"
         return f"lowered as its cord is seen ({seen:.2f} of its points)"

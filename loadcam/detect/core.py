@@ -28,6 +28,7 @@ fitted through its whole outline (``_whole_outline_fit``). Every miss carries a 
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -97,6 +98,11 @@ class Hint:
     # the cord's colour (B, G, R; ``load.cable_rgb``), for the cord-across gate
     # (``detect.min_cord_across``); None if unknown.
     cord_bgr: tuple[int, int, int] | None = None
+    # the cord's image for the load at ``predicted_px`` (N x 3: u, v, width px, from the
+    # load's top towards the attachment point, as ``cord_at`` gives it, over the tracking
+    # window); tracking erases it from the mask beyond the predicted rim
+    # (:func:`erase_cord`). None when not tracking or the cord is not seen.
+    cord_image: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -795,14 +801,16 @@ def _score_blob(
     hint: Hint | None,
     fit_pts: np.ndarray | None = None,
     lone: bool = False,
+    occluded: bool = False,
 ) -> tuple[Candidate | None, dict[str, float]]:
     """Score one blob: size x shape x distance to the prediction, each factor a soft gate
     (:func:`_logistic`, 0.5 at the configured gate), so no single measure rejects a view
     whose other measures are textbook. Shape is measured on an ellipse fitted robustly to
     the outline (so a cord's slit, a highlight's notch or a leg's chord do not count) and
     on the hull. ``lone``: the mask holds this blob alone, without holes, so its pixels are
-    the filled blob (not drawn again). Returns (the candidate or None when no ellipse fits,
-    the factors)."""
+    the filled blob (not drawn again); ``occluded``: part of its outline is an occluder's
+    (``fit_pts`` leave it out), so its centre is the fit's, never its pixels'. Returns (the
+    candidate or None when no ellipse fits, the factors)."""
     x, y, w, h = cv2.boundingRect(contour)
     x0, y0, ww, wh = window
     lo_x, lo_y = x0, y0  # the window's first column/row is the image edge or the ROI's
@@ -913,7 +921,7 @@ def _score_blob(
         arc_raw=arc,
     )
     centre = (cx, cy)
-    if not cut and fill >= _CLEAN_FILL and solidity >= _CLEAN_FILL:
+    if not cut and not occluded and fill >= _CLEAN_FILL and solidity >= _CLEAN_FILL:
         bx, by = x - x0, y - y0  # the blob's box in the window
         if filled is not None and mx0 <= bx and my0 <= by and bx + w <= mx1 and by + h <= my1:
             # the whole blob is already drawn, filled, in the ellipse's box: its moments
@@ -1938,8 +1946,20 @@ def _search(
         if radius and est_area < math.pi * radius * radius / (2.0 * params.size_gate):
             best_stage = max(best_stage, _STAGE["wrong_size"])  # far too small to score
             continue
+        off = _off_cord(c, hint)
         cand, factors = _score_blob(
-            mask, c, pm, est_area, radius, window, image_wh, params, hint, lone=lone
+            mask,
+            c,
+            pm,
+            est_area,
+            radius,
+            window,
+            image_wh,
+            params,
+            hint,
+            off,
+            lone,
+            off is not None,
         )
         weak = cand is None or cand.score < params.min_score
         if weak and radius and est_area > 0.7 * math.pi * radius * radius and _has_lobes(cand):
@@ -2170,6 +2190,88 @@ def tight_window(hint: Hint, window: tuple[int, int, int, int]) -> tuple[int, in
     return x0, y0, x1 - x0, y1 - y0
 
 
+# erase_cord clears the cord down to this far (px) inside the predicted rim, so that it
+# leaves no bump beyond the load's rim for the tracker's prediction error (under 0.5 px on a
+# pendulum at 30 fps) and the rim's blur; the notch it leaves there is not fitted
+# (:func:`_off_cord`).
+_CORD_NOTCH_PX = 2.0
+# An outline point within this much (px) of the cord's image is the cord's, not the rim's.
+_CORD_EDGE_PX = 1.5
+
+
+def _cord_box_apart(cord: np.ndarray, box: tuple[int, int, int, int]) -> bool:
+    """Whether the cord's image (``Hint.cord_image``) lies clear of ``box`` (x, y, w, h)."""
+    x0, y0, w, h = box
+    pad = 0.5 * float(cord[:, 2].max()) + _CORD_EDGE_PX + 1.0
+    u, v = cord[:, 0], cord[:, 1]
+    return bool(
+        u.max() + pad < x0 or u.min() - pad > x0 + w or v.max() + pad < y0 or v.min() - pad > y0 + h
+    )
+
+
+def erase_cord(mask: np.ndarray, origin: tuple[int, int], hint: Hint) -> None:
+    """Clear, in ``mask`` (a window whose top-left pixel is ``origin``), the cord's image
+    (``Hint.cord_image``, 1 px wider each side, with a round end where it stops) beyond a
+    disc just inside the predicted rim. The cord hangs in front of everything, so whatever
+    its pixels are there, they are not the load's rim: a cord of the load's colour would
+    join its blob and pull the centre (a camera just above the attachment sees the cord's
+    near end, a few centimetres from the lens, as wide as the load beside it). Inside the
+    disc the mask is left alone (the cord hides the load like any occluder); the notch it
+    leaves in the rim is not fitted (:func:`_off_cord`), and a rim kept whole at the
+    prediction would keep the bias of the frame before."""
+    cord, centre, radius = hint.cord_image, hint.predicted_px, hint.expected_radius_px
+    h, w = mask.shape[:2]
+    if cord is None or len(cord) < 2 or centre is None or not radius:
+        return
+    if _cord_box_apart(cord, (origin[0], origin[1], w, h)):
+        return
+    xy = cord[:, :2] - np.asarray(origin, float)
+    step = np.diff(xy, axis=0)
+    step = np.vstack([step, step[-1:]])  # the direction at each point (the last: its segment's)
+    length = np.hypot(step[:, 0], step[:, 1])
+    if not np.all(length > 1e-6):
+        return
+    normal = np.column_stack([-step[:, 1], step[:, 0]]) / length[:, None]
+    half = (0.5 * cord[:, 2] + 1.0)[:, None]
+    strip = np.vstack([xy + half * normal, (xy - half * normal)[::-1]])
+    drawn = np.zeros((h, w), np.uint8)
+    cv2.fillPoly(drawn, [np.round(strip * 16).astype(np.int32)], 255, cv2.LINE_8, 4)
+    end = (round(xy[-1, 0] * 16), round(xy[-1, 1] * 16))
+    cv2.circle(drawn, end, round(float(half[-1, 0]) * 16), 255, -1, cv2.LINE_8, 4)
+    if radius > _CORD_NOTCH_PX:
+        keep = (round((centre[0] - origin[0]) * 16), round((centre[1] - origin[1]) * 16))
+        cv2.circle(drawn, keep, round((radius - _CORD_NOTCH_PX) * 16), 0, -1, cv2.LINE_8, 4)
+    cv2.subtract(mask, drawn, dst=mask)
+
+
+def _off_cord(contour: np.ndarray, hint: Hint | None) -> np.ndarray | None:
+    """The outline points of ``contour`` off the cord's image (``Hint.cord_image``, with
+    ``_CORD_EDGE_PX`` to spare), for the rim fit; None when the cord is not known or touches
+    none of them (then the whole outline is fitted)."""
+    if hint is None or hint.cord_image is None or len(hint.cord_image) < 2:
+        return None
+    cord = hint.cord_image
+    pts = contour.reshape(-1, 2)
+    x, y = int(pts[:, 0].min()), int(pts[:, 1].min())
+    box = (x, y, int(pts[:, 0].max()) - x + 1, int(pts[:, 1].max()) - y + 1)
+    if _cord_box_apart(cord, box):
+        return None
+    q = pts.astype(np.float64)
+    on = np.zeros(len(q), bool)
+    for (u0, v0, w0), (u1, v1, w1) in itertools.pairwise(cord):
+        du, dv = u1 - u0, v1 - v0
+        length2 = du * du + dv * dv
+        if length2 < 1e-12:
+            continue
+        t = np.clip(((q[:, 0] - u0) * du + (q[:, 1] - v0) * dv) / length2, 0.0, 1.0)
+        # the distance to the cord's axis against its half-width there, the round end alike
+        dist = np.hypot(q[:, 0] - (u0 + t * du), q[:, 1] - (v0 + t * dv))
+        on |= dist < 0.5 * (w0 + t * (w1 - w0)) + 1.0 + _CORD_EDGE_PX
+    if not on.any():
+        return None
+    return pts[~on]
+
+
 def _opening_reach(params: DetectConfig) -> int:
     """How far (px) a pixel of the opened mask looks into the thresholded one."""
     return (params.kernel_px // 2) * (params.erode_iterations + params.dilate_iterations)
@@ -2200,6 +2302,7 @@ def _tight_search(
     gx0, gy0 = max(tx - reach, wx), max(ty - reach, wy)
     gx1, gy1 = min(tx + tw + reach, wx + ww), min(ty + th + reach, wy + wh)
     opened = open_mask(threshold(image_bgr[gy0:gy1, gx0:gx1], params), params)
+    erase_cord(opened, (gx0, gy0), hint)
     mask = opened[ty - gy0 : ty - gy0 + th, tx - gx0 : tx - gx0 + tw]
     # two levels: the blobs' outlines and their holes' (a hole-free lone blob is its own
     # filled region: :func:`_score_blob` reads it from the mask instead of drawing it)
@@ -2371,6 +2474,7 @@ def detect(
             else:
                 x, y, w, h = window
                 sub = open_mask(threshold(image_bgr[y : y + h, x : x + w], params), params)
+                erase_cord(sub, (x, y), hint)
                 cands, roi_reason = _search(
                     image_bgr, sub, params, hint, window, (width, height), rejects=rejects
                 )

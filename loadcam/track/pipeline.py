@@ -25,6 +25,7 @@ live tracker (``Tracker(cfg, live=True)``: frames stamped on this host's CLOCK_M
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from collections import Counter
 from typing import Any
@@ -34,6 +35,7 @@ import numpy as np
 from loadcam.config import Config, DetectConfig
 from loadcam.detect import DetectResult, Hint, detect, weakest_gate
 from loadcam.detect.adaptive import ADAPT_MIN_CONFIDENCE, VWindow, adapted, learn
+from loadcam.detect.core import cord_contrasts
 from loadcam.geometry import (
     Rig,
     camera_from_config,
@@ -126,6 +128,26 @@ def sphere_centre_pixel(
     return pixel
 
 
+# Points along the cord's image that the tracker gives the detector (Hint.cord_image): its
+# image is nearly straight, its width affine along it (without lens distortion).
+_CORD_POINTS = 6
+
+
+# _clear_of_cord: how many looks again at most, and the move (px) that needs no more
+_CORD_LOOKS, _CORD_SETTLED_PX = 2, 0.1
+
+
+def _wide_beside(hint: Hint, params: DetectConfig) -> bool:
+    """Whether the cord's image (``hint.cord_image``) is wider than the opening's kernel
+    (which removes a thinner one) within 1.5 radii of the load's centre."""
+    cord, radius = hint.cord_image, hint.expected_radius_px
+    if cord is None or not radius:
+        return False
+    centre = cord[0, :2]
+    near = np.hypot(cord[:, 0] - centre[0], cord[:, 1] - centre[1]) <= 1.5 * radius
+    return bool(np.any(cord[near, 2] > params.kernel_px))
+
+
 class Tracker:
     """Tracking state around the pure detector and geometry; see the module docstring."""
 
@@ -153,6 +175,7 @@ class Tracker:
         self._v_window: VWindow | None = None  # detect.adaptive's learnt V range
         r, g, b = cfg.load.cable_rgb
         self._cord_bgr = (int(b), int(g), int(r))
+        self._joins: bool | None = None  # _cord_joins, for these settings
 
     # ------------------------------------------------------------------ settings
     def update_detect(self, params: DetectConfig) -> None:
@@ -161,6 +184,15 @@ class Tracker:
             raise TypeError(f"update_detect needs a DetectConfig, got {type(params).__name__}")
         self.detect_cfg = params
         self.cfg = dataclasses.replace(self.cfg, detect=params)
+        self._joins = None
+
+    def _cord_joins(self) -> bool:
+        """Whether the cord's colour may lie inside the HSV range (at some exposure), so
+        that the cord can join the load's blob (:func:`cord_contrasts`, cached per
+        settings): only then is its image erased from the tracking mask."""
+        if self._joins is None:
+            self._joins = not cord_contrasts(self.detect_cfg, self._cord_bgr)
+        return self._joins
 
     @property
     def counters(self) -> dict[str, Any]:
@@ -219,9 +251,17 @@ class Tracker:
                 self._vel = (0.0, 0.0, 0.0)
         self._load, self._t_ns, self._misses = load, t_ns, 0
 
-    def hint(self, frame: Frame, attitude: Attitude, gimbal: tuple[float, float]) -> Hint:
-        """What the detector is told before it looks at ``frame``."""
-        predicted = self._predicted_load(frame.t_capture_ns)
+    def hint(
+        self,
+        frame: Frame,
+        attitude: Attitude,
+        gimbal: tuple[float, float],
+        predicted: tuple[float, float, float] | None = None,
+    ) -> Hint:
+        """What the detector is told before it looks at ``frame``: the load where the track
+        predicts it, or at ``predicted`` (NED m from the attachment point)."""
+        if predicted is None:
+            predicted = self._predicted_load(frame.t_capture_ns)
         rig = self.rig
         radius = expected_radius_px(rig, attitude, gimbal, predicted)
         pixel = None
@@ -255,6 +295,12 @@ class Tracker:
             return None if pts is None else np.asarray(pts)
 
         seen = self.cfg.load.cable_visible  # else the cord is no evidence either way
+        cord = None
+        if seen and predicted is not None and radius > 0 and self._cord_joins():
+            # over the tracking window (the ROI's half-side from the load's centre)
+            reach = self.detect_cfg.roi_scale * radius
+            got = cord_pixels(predicted, rig, attitude, gimbal, cable_m, reach, n=_CORD_POINTS)
+            cord = None if got is None else np.asarray(got)
         return Hint(
             pixel,
             radius if radius > 0 else None,
@@ -262,7 +308,43 @@ class Tracker:
             outline_at=outline_at,
             cord_at=cord_at if seen else None,
             cord_bgr=self._cord_bgr if seen else None,
+            cord_image=cord,
         )
+
+    def _clear_of_cord(
+        self,
+        frame: Frame,
+        attitude: Attitude,
+        gimbal: tuple[float, float],
+        params: DetectConfig,
+        result: DetectResult,
+    ) -> DetectResult:
+        """An acquired load's centre looked for again, twice at most, as if tracked where it
+        was found, when its cord is wide where it leaves the rim (its near end, beside the
+        lens, in view next to the load): a cord of the load's colour joins its blob there,
+        and the tracking search erases it (:func:`loadcam.detect.core.erase_cord`)."""
+        for _ in range(_CORD_LOOKS):
+            if not result.found or result.pixel is None:
+                return result
+            pixel = result.pixel
+            if self.detect_cfg.sphere_correction and self.cfg.load.shape == "sphere":
+                pixel = sphere_centre_pixel(pixel, self.rig, attitude, gimbal)
+            est = load_from_pixel(pixel, self.rig, attitude, gimbal)
+            if not est.valid or est.load_ned_m is None:
+                return result
+            hint = self.hint(frame, attitude, gimbal, est.load_ned_m)
+            if not _wide_beside(hint, params):
+                return result
+            again = detect(frame.image, params, dataclasses.replace(hint, fallback=False))
+            if not again.found or again.pixel is None:
+                return result
+            # the centre only: whether it is the load, and how sure, was the acquiring
+            # search's to say (its gates are not the tracking search's)
+            moved = math.dist(again.pixel, result.pixel)
+            result = dataclasses.replace(result, pixel=again.pixel, area_px=again.area_px)
+            if moved < _CORD_SETTLED_PX:
+                return result
+        return result
 
     def process(
         self,
@@ -293,6 +375,8 @@ class Tracker:
             if params.adaptive:
                 params = adapted(params, self._v_window)
             result = detect(frame.image, params, hint)
+            if hint.predicted_px is None and hint.cord_at is not None:
+                result = self._clear_of_cord(frame, att, gimbal, params, result)
             if (
                 params.adaptive
                 and result.found

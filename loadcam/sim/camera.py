@@ -2,7 +2,8 @@
 :mod:`loadcam.render` (imported lazily, only when a camera is simulated).
 
 The ground is the renderer's procedural texture under the vehicle (``vehicle_ne_m`` moves
-over it), the load its dark sphere of ``load.diameter_m``; a little sensor noise
+over it), the load its dark sphere of ``load.diameter_m`` on the cable the config describes
+(drawn when ``load.cable_visible``, as the detector then expects); a little sensor noise
 (``NOISE_SIGMA`` grey levels, seeded per frame) keeps the detector honest. JPEG encoding
 and the publish delay are the world's job (:mod:`loadcam.sim.world`)."""
 
@@ -38,6 +39,9 @@ def make_renderer(cfg: Config) -> Callable[[dict[str, Any]], np.ndarray]:
             ground_seed=seed,
             noise_sigma=NOISE_SIGMA,
             noise_seed=int(req["seq"]),
+            # the cable the config describes, from the attachment point to the load's top
+            # (load.cable_rgb, load.cable_diameter_m), as the detector expects to see it
+            cable=cfg.load.cable_visible,
         )
         image, _truth = render(scene, cfg)
         return image

@@ -45,6 +45,7 @@ from loadcam.config import Config, ConfigError, DetectConfig, load_config
 from loadcam.detect.tuning import (
     HSV,
     contact_sheet,
+    cord_misses,
     disc_pixels,
     evaluate,
     explain_rows,
@@ -255,6 +256,36 @@ def _with_hsv(cfg: Config, hsv_lo: Any, hsv_hi: Any) -> Config:
     return replace(cfg, detect=detect)
 
 
+# --explain advises load.cable_visible: false when at least this share of the misses with a
+# rejected blob fell for want of a cord (and at least _CORD_ADVICE_MIN of them).
+_CORD_ADVICE_SHARE, _CORD_ADVICE_MIN = 0.3, 3
+
+
+def _cord_advice(cfg: Config, frames: list[Any], results: list[Any], ev: Any) -> None:
+    """When many misses fell for want of a cord seen, say so, and what the recording gives
+    with ``load.cable_visible: false`` (the detector then takes no evidence from the cord):
+    a camera that does not see the cable, or a ``load.cable_rgb`` that is not its colour."""
+    if not cfg.load.cable_visible:
+        return
+    cord, misses = cord_misses(results)
+    if cord < _CORD_ADVICE_MIN or cord < _CORD_ADVICE_SHARE * misses:
+        return
+    r, g, b = cfg.load.cable_rgb
+    print(
+        f"tune: {cord} of the {misses} misses fell for want of a cord seen running into or "
+        f"across the load (load.cable_rgb {r} {g} {b}, load.cable_visible true)"
+    )
+    off = replace(cfg, load=replace(cfg.load, cable_visible=False))
+    tracker = Tracker(off)
+    without, _ = evaluate(frames, tracker.process)
+    print(f"tune: with load.cable_visible: false: {without.summary()}")
+    print(
+        "tune: if the camera does not see the cable (a line thinner than a pixel, one drawn "
+        "out of the frame), set load.cable_visible: false; if it does, set load.cable_rgb to "
+        "its colour as the camera sees it"
+    )
+
+
 def run(args: argparse.Namespace) -> int:
 
     if (args.hsv_lo is None) != (args.hsv_hi is None):
@@ -350,6 +381,7 @@ def run(args: argparse.Namespace) -> int:
                 print(f"tune: misses by gate: {text}")
             else:
                 print("tune: no miss had a rejected blob (nothing in the HSV range, or no miss)")
+            _cord_advice(cfg, frames, results, ev)
         if args.sheet:
             sheet = contact_sheet(frames, msgs, cfg.detect, samples=args.samples)
             if not cv2.imwrite(args.sheet, sheet):

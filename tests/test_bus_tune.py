@@ -318,6 +318,34 @@ def test_explain_names_the_gate_and_the_margin() -> None:
     assert counted == len(lines)
 
 
+def test_explain_advises_when_the_misses_are_for_want_of_a_cord(tmp_path) -> None:
+    """The swing recording was drawn without a cable; told that the camera sees one, the
+    detector turns loads away for want of it (cord_absent), and ``--explain`` says so, with
+    the rate the recording gives without the cord's evidence. With the recording's own
+    config (``cable_visible: false``) there is nothing to advise."""
+    source = f"frames:{SWING}"
+    wrong = tmp_path / "config.yaml"
+    text = (SWING / "config.yaml").read_text()
+    assert "cable_visible: false" in text
+    wrong.write_text(text.replace("cable_visible: false", "cable_visible: true"))
+    out = tune("--source", source, "--config", str(wrong), "--explain")
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.splitlines()
+    advice = next(ln for ln in lines if "misses fell for want of a cord" in ln)
+    cord, misses = (int(w) for w in advice.split()[1:5:3])
+    assert cord >= 3 and cord >= 0.3 * misses
+    assert any("set load.cable_visible: false" in ln for ln in lines)
+
+    def rate(prefix: str) -> float:
+        ln = next(x for x in lines if x.startswith(prefix))
+        return float(ln.split("detected in ", 1)[1].split("(")[1].split("%")[0])
+
+    assert rate("tune: with load.cable_visible: false:") > rate("tune: detected in")
+    out = tune("--source", source, "--explain")
+    assert out.returncode == 0, out.stderr
+    assert "want of a cord" not in out.stdout
+
+
 def test_whole_range_proposal_prints_its_margin() -> None:
     """``--whole`` on the red recording (exposure 0.6-1.5, hue across 0/180): bounds from
     the load's pixels in every frame it was found; the worst frame's share in range and the

@@ -303,6 +303,25 @@ def explain_rows(
     return lines, {k: v for k, v in tally.items() if v}
 
 
+# The gates that judge a candidate by its cord (load.cable_visible, load.cable_rgb).
+CORD_GATES = ("cord_missing", "cord_absent", "cord_across", "in_image")
+
+
+def for_want_of_a_cord(best_reject: dict[str, float]) -> bool:
+    """Whether a missed frame's closest blob fell for want of a cord seen: to a cord gate
+    (:data:`CORD_GATES`), or to the shading gate with its need raised as no cord is seen."""
+    gate = weakest_gate(best_reject)
+    if gate in CORD_GATES:
+        return True
+    return gate == "shading" and best_reject.get("cord_unseen", 0.0) > 0.5
+
+
+def cord_misses(results: Sequence[Any]) -> tuple[int, int]:
+    """(misses for want of a cord, misses with a rejected blob) over detector results."""
+    rejects = [r.best_reject for r in results if r is not None and not r.found and r.best_reject]
+    return sum(for_want_of_a_cord(b) for b in rejects), len(rejects)
+
+
 # --------------------------------------------------------------------------- exposure range
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 
-from loadcam.benchmarks.accuracy import RIGHT_DEG, WRONG_TARGET, Tally, _score
+from loadcam.benchmarks.accuracy import RIGHT_DEG, WRONG_TARGET, Tally, _score, variation_set
 from loadcam.geometry import load_from_swing
 from loadcam.schema import Load
 
@@ -57,3 +57,20 @@ def test_a_miss_keeps_its_reason_and_an_estimate_without_the_load_is_false() -> 
     assert tally.misses == {"bad_shape": 1}
     empty = _scored(_load(True, TRUE_SWING), 0.0)
     assert (empty.empty, empty.false, empty.in_view) == (1, 1, 0)
+
+
+def test_the_variation_set_reports_the_centre_error_of_each_variation() -> None:
+    """Issue 10: the cord and the highlight must not pull the centre by more than 0.3 px.
+    ``variation_set`` reports |pixel - true pixel| of the loads found wholly in view, per
+    variation; on 40 of our renderer's scenes (tuning seed 7) every cord colour and
+    highlight keeps the median within that."""
+    out = variation_set(40, "loadcam", seed=7)
+    overall = out["centre_error_px"]
+    assert overall["n"] >= 10  # 14: the rest cut by the edge or under a leg
+    by = out["centre_error_px_by_variation"]
+    for var in ("cord", "highlight"):
+        assert sum(x["n"] for x in by[var].values()) == overall["n"]  # each scene once
+        for value, x in by[var].items():
+            assert x["n"] > 0 and x["median_px"] is not None, (var, value)
+            assert x["median_px"] <= 0.3, (var, value, x)
+            assert x["p95_px"] >= x["median_px"]

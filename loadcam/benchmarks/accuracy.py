@@ -70,6 +70,18 @@ def fov_linear_twin(cfg: Config) -> Config:
     return dataclasses.replace(cfg, camera=cam)
 
 
+def _px_stats(errors: list[float]) -> dict[str, Any]:
+    """Median and 95th percentile (px) of centre errors, and their count."""
+    if not errors:
+        return {"n": 0, "median_px": None, "p95_px": None}
+    e = np.asarray(errors)
+    return {
+        "n": len(e),
+        "median_px": round(float(np.median(e)), 3),
+        "p95_px": round(float(np.percentile(e, 95)), 3),
+    }
+
+
 def _stats(errors: list[float]) -> dict[str, Any]:
     if not errors:
         return {"n": 0, "median_deg": None, "p95_deg": None, "max_deg": None}
@@ -372,6 +384,8 @@ def variation_set(n: int, renderer: str, seed: int = 2026) -> dict[str, Any]:
     draw = render if renderer == "loadcam" else render_mujoco
     tally = Tally()
     per: dict[str, dict[str, list[int]]] = {v: {} for v in VARIATIONS}
+    # |pixel - true pixel| of the loads found right and wholly in view, per variation
+    centre: dict[str, dict[str, list[float]]] = {v: {} for v in VARIATIONS}
     conf_ok: list[float] = []
     conf_false: list[float] = []
     answers: list[tuple[float, bool]] = []  # (confidence, the load's true direction)
@@ -388,6 +402,10 @@ def variation_set(n: int, renderer: str, seed: int = 2026) -> dict[str, Any]:
                 hit = per[k].setdefault(v, [0, 0])
                 hit[0] += right
                 hit[1] += 1
+            if right and whole_in_view(truth) and msg.pixel is not None:
+                off = math.dist(msg.pixel, truth["pixel"])
+                for k, v in values.items():
+                    centre[k].setdefault(v, []).append(off)
         if msg.valid:
             (conf_ok if frac > 0 else conf_false).append(float(msg.confidence or 0.0))
             answers.append((float(msg.confidence or 0.0), detection_right(msg, scene, truth)))
@@ -400,6 +418,11 @@ def variation_set(n: int, renderer: str, seed: int = 2026) -> dict[str, Any]:
         k: {v: {"recall": round(a / b, 4), "n": b} for v, (a, b) in sorted(d.items())}
         for k, d in per.items()
     }
+    out["centre_error_px_by_variation"] = {
+        k: {v: _px_stats(e) for v, e in sorted(d.items())} for k, d in centre.items()
+    }
+    everything = [e for d in centre["cord"].values() for e in d]  # each scene once
+    out["centre_error_px"] = _px_stats(everything)
     worst = min((a / b for d in per.values() for a, b in d.values() if b), default=None)
     out["worst_variation_recall"] = None if worst is None else round(worst, 4)
     out["confidence_median_true"] = round(float(np.median(conf_ok)), 3) if conf_ok else None
@@ -538,6 +561,8 @@ def renderers(n: int, seed: int = 2026) -> dict[str, Any]:
         ("swing error median deg", lambda r: r["swing_error_pinhole"]["median_deg"], "", ""),
         ("swing error p95 deg", lambda r: r["swing_error_pinhole"]["p95_deg"], "", ""),
         ("worst variation recall", lambda r: r["worst_variation_recall"], "", ""),
+        ("centre error median px", lambda r: r["centre_error_px"]["median_px"], "", ""),
+        ("centre error p95 px", lambda r: r["centre_error_px"]["p95_px"], "", ""),
         ("confidence median (true)", lambda r: r["confidence_median_true"], "", ""),
         ("confidence max (false)", lambda r: r["confidence_max_false"], "", ""),
         ("confidence ECE (10 bins)", lambda r: r["confidence_ece"], "", ""),
@@ -561,4 +586,11 @@ def renderers(n: int, seed: int = 2026) -> dict[str, Any]:
             d = out[k]["recall_by_variation"][var]
             text = ", ".join(f"{v} {x['recall']} (n={x['n']})" for v, x in d.items())
             print(f"accuracy:   {k} recall by {var}: {text}", flush=True)
+    for var in ("cord", "highlight", "occlusion"):  # what may pull the centre off the load's
+        for k in names:
+            c = out[k]["centre_error_px_by_variation"][var]
+            text = ", ".join(
+                f"{v} {x['median_px']} / {x['p95_px']} (n={x['n']})" for v, x in c.items()
+            )
+            print(f"accuracy:   {k} centre error px (median / p95) by {var}: {text}", flush=True)
     return out

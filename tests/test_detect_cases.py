@@ -515,6 +515,39 @@ def test_tracking_fits_a_clean_view_through_its_whole_outline() -> None:
     assert slit is not None and slit[:4] == _robust_ellipse(pts, hull)[:4]
 
 
+def test_the_whole_outline_fit_measures_as_the_residuals_do() -> None:
+    """``_whole_outline_fit`` takes its residuals in fewer array operations than
+    ``_ellipse_residuals``: on drawn ellipses it answers exactly when every outline point is
+    within ``_inlier_tol`` of ``cv2.fitEllipseDirect``'s ellipse by those residuals (a
+    notch's points are not: no answer), with their RMS to 1e-9 px."""
+    from loadcam.detect.core import _ellipse_residuals, _inlier_tol, _whole_outline_fit
+
+    rng = np.random.default_rng(11)
+    answered = refused = 0
+    for _ in range(300):
+        img = np.zeros((200, 200), np.uint8)
+        a, b = rng.uniform(5, 60), rng.uniform(5, 60)
+        centre = (int(rng.uniform(80, 120)), int(rng.uniform(80, 120)))
+        cv2.ellipse(img, centre, (int(a), int(b)), rng.uniform(0, 180), 0, 360, 255, -1)
+        if rng.uniform() < 0.3:
+            cv2.circle(img, (centre[0] + int(a), centre[1]), max(2, int(0.3 * a)), 0, -1)
+        c = max(cv2.findContours(img, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)[0], key=len)
+        pts = c.reshape(-1, 2)
+        q = pts.astype(np.float64)
+        fit = cv2.fitEllipseDirect(pts)
+        res = _ellipse_residuals(q, fit)
+        got = _whole_outline_fit(pts, q)
+        if float(np.abs(res).max()) < _inlier_tol(*fit[1]):
+            assert got is not None and got[:3] == (tuple(fit[0]), tuple(fit[1]), fit[2])
+            assert got[3] == pytest.approx(math.sqrt(float(res @ res) / len(res)), abs=1e-9)
+            assert bool(got[4].all()) and len(got[4]) == len(pts)
+            answered += 1
+        else:
+            assert got is None
+            refused += 1
+    assert answered > 100 and refused > 30
+
+
 def test_the_region_moments_give_the_binary_centroid_bit_for_bit() -> None:
     from loadcam.detect.core import _region_moments
 

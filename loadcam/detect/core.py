@@ -715,21 +715,46 @@ def _robust_ellipse(
     return fit
 
 
+# Read-only all-True inlier masks (views of one array): a whole-outline fit keeps every point.
+_ALL_KEPT = np.ones(1 << 14, bool)
+_ALL_KEPT.flags.writeable = False
+
+
 def _whole_outline_fit(
     pts: np.ndarray, q: np.ndarray
 ) -> tuple[tuple[float, float], tuple[float, float], float, float, np.ndarray] | None:
     """The ellipse through every outline point (integer ``pts``, float ``q``) when every
     point is an inlier of it, as :func:`_robust_ellipse` returns a fit; else None. It is the
     clean view's fit whenever every point is also near the hull's circle (most views); an
-    elongated view's ends may be off that circle, and then this fit keeps them."""
+    elongated view's ends may be off that circle, and then this fit keeps them. The
+    residuals are :func:`_ellipse_residuals`' in fewer array operations (one affine map to
+    the unit circle, then the distance from its centre): the same to ~1e-13 px."""
     e = cv2.fitEllipseDirect(pts)
-    got = _ellipse_inliers(q, e)
-    if got is None or np.count_nonzero(got[1]) < len(q):
-        return None
-    res = got[0]
     (ex, ey), (da, db), angle = e
-    rms = math.sqrt(float(res @ res) / len(res))
-    return (float(ex), float(ey)), (float(da), float(db)), float(angle), rms, got[1]
+    n = len(q)
+    if not (da > 1.0 and db > 1.0 and math.isfinite(ex) and math.isfinite(ey)) or n > len(
+        _ALL_KEPT
+    ):
+        return None
+    t = math.radians(angle)
+    ct, st = math.cos(t), math.sin(t)
+    ka, kb = 2.0 / da, 2.0 / db
+    to_unit = np.array(
+        [
+            [ka * ct, ka * st, -ka * (ex * ct + ey * st)],
+            [-kb * st, kb * ct, -kb * (ey * ct - ex * st)],
+        ]
+    )
+    z: np.ndarray = cv2.transform(q.reshape(-1, 1, 2), to_unit).reshape(-1, 2)
+    np.multiply(z, z, out=z)
+    r = z[:, 0] + z[:, 1]
+    np.sqrt(r, out=r)
+    r -= 1.0  # the residuals over the mean radius 0.25 (da + db)
+    mean = 0.25 * (da + db)
+    if mean * cv2.norm(r, cv2.NORM_INF) >= _inlier_tol(da, db):
+        return None
+    rms = mean * cv2.norm(r, cv2.NORM_L2) / math.sqrt(n)
+    return (float(ex), float(ey)), (float(da), float(db)), float(angle), rms, _ALL_KEPT[:n]
 
 
 def _ellipse_inliers(q: np.ndarray, fit: Any) -> tuple[np.ndarray, np.ndarray] | None:
@@ -2209,7 +2234,7 @@ def _cord_box_apart(cord: np.ndarray, box: tuple[int, int, int, int]) -> bool:
     )
 
 
-def erase_cord(mask: np.ndarray, origin: tuple[int, int], hint: Hint) -> None:
+def erase_cord(mask: np.ndarray, origin: tuple[int, int], hint: Hint) -> bool:
     """Clear, in ``mask`` (a window whose top-left pixel is ``origin``), the cord's image
     (``Hint.cord_image``, 1 px wider each side, with a round end where it stops) beyond a
     disc just inside the predicted rim. The cord hangs in front of everything, so whatever
@@ -2218,19 +2243,20 @@ def erase_cord(mask: np.ndarray, origin: tuple[int, int], hint: Hint) -> None:
     near end, a few centimetres from the lens, as wide as the load beside it). Inside the
     disc the mask is left alone (the cord hides the load like any occluder); the notch it
     leaves in the rim is not fitted (:func:`_off_cord`), and a rim kept whole at the
-    prediction would keep the bias of the frame before."""
+    prediction would keep the bias of the frame before. Returns whether the cord's image
+    reaches the window (then it was cleared)."""
     cord, centre, radius = hint.cord_image, hint.predicted_px, hint.expected_radius_px
     h, w = mask.shape[:2]
     if cord is None or len(cord) < 2 or centre is None or not radius:
-        return
+        return False
     if _cord_box_apart(cord, (origin[0], origin[1], w, h)):
-        return
+        return False
     xy = cord[:, :2] - np.asarray(origin, float)
     step = np.diff(xy, axis=0)
     step = np.vstack([step, step[-1:]])  # the direction at each point (the last: its segment's)
     length = np.hypot(step[:, 0], step[:, 1])
     if not np.all(length > 1e-6):
-        return
+        return False
     normal = np.column_stack([-step[:, 1], step[:, 0]]) / length[:, None]
     half = (0.5 * cord[:, 2] + 1.0)[:, None]
     strip = np.vstack([xy + half * normal, (xy - half * normal)[::-1]])
@@ -2242,6 +2268,7 @@ def erase_cord(mask: np.ndarray, origin: tuple[int, int], hint: Hint) -> None:
         keep = (round((centre[0] - origin[0]) * 16), round((centre[1] - origin[1]) * 16))
         cv2.circle(drawn, keep, round((radius - _CORD_NOTCH_PX) * 16), 0, -1, cv2.LINE_8, 4)
     cv2.subtract(mask, drawn, dst=mask)
+    return True
 
 
 def _off_cord(contour: np.ndarray, hint: Hint | None) -> np.ndarray | None:
@@ -2277,6 +2304,27 @@ def _opening_reach(params: DetectConfig) -> int:
     return (params.kernel_px // 2) * (params.erode_iterations + params.dilate_iterations)
 
 
+_TIGHT_CLEAR_PX = 3
+
+
+def _tight_clear(params: DetectConfig, erased: bool = False) -> int:
+    """How far (px) a blob of the tight window's own opening must stay from its sides (not
+    the image's) to be the ROI window's blob (:func:`_tight_search`). OpenCV's erosion takes
+    the pixels beyond a side as set and its dilation as clear, so the two openings differ
+    only within the opening's reach of a side (:func:`_opening_reach`): a blob beyond it is
+    the same in both, pixel for pixel, whatever else is cleared (``erased``: the cord,
+    :func:`erase_cord`). Without that, a little less will do: an eroded pixel within the
+    erosion's reach of a side may be set here and not in the ROI window, and its dilation
+    then sets that pixel itself, joined to the rest; an opened pixel of the ROI window
+    missing here lies within the dilation's reach, and the ROI window's blob through it
+    also has a pixel at exactly that reach. So a blob farther than both reaches from every
+    side is the ROI window's."""
+    if erased:
+        return max(_TIGHT_CLEAR_PX, _opening_reach(params))
+    k = params.kernel_px // 2
+    return max(_TIGHT_CLEAR_PX, k * max(params.erode_iterations, params.dilate_iterations) + 1)
+
+
 def _tight_search(
     image_bgr: np.ndarray,
     params: DetectConfig,
@@ -2285,25 +2333,20 @@ def _tight_search(
     image_wh: tuple[int, int],
 ) -> Candidate | None:
     """The textbook tracking view for a fraction of the ROI window's pixels: the load alone
-    in a window hugging its predicted blob (:func:`tight_window`). Its mask is the ROI
-    window's there (thresholded and opened over the opening's reach around it, inside the
-    ROI window), so a lone blob clear of its edges, whose measures read only pixels inside
-    it, is the blob the ROI window's search meets, scored alike; another blob of the ROI
-    window would lie wholly outside the tight one, and could only be ranked before it
-    (nearer the prediction by its box's centre) by surrounding it, far too big to pass.
-    Returns that candidate, or None when any of this does not hold (then the ROI window is
-    searched as before: the answer is the same either way)."""
+    in a window hugging its predicted blob (:func:`tight_window`), thresholded and opened on
+    its own pixels (and the cord erased, :func:`erase_cord`). A lone blob clear of its sides
+    (:func:`_tight_clear`: beyond where the window's border can change its opening), whose
+    measures read only pixels inside it, is the blob the ROI window's search meets, pixel
+    for pixel, scored alike. Another blob of the ROI window would lie wholly outside the tight one, and could only be
+    ranked before it (nearer the prediction by its box's centre) by surrounding it, far too
+    big to pass. Returns that candidate, or None when any of this does not hold (then the
+    ROI window is searched as before)."""
     tight = tight_window(hint, window)
     if tight is None:
         return None
     tx, ty, tw, th = tight
-    wx, wy, ww, wh = window
-    reach = _opening_reach(params)
-    gx0, gy0 = max(tx - reach, wx), max(ty - reach, wy)
-    gx1, gy1 = min(tx + tw + reach, wx + ww), min(ty + th + reach, wy + wh)
-    opened = open_mask(threshold(image_bgr[gy0:gy1, gx0:gx1], params), params)
-    erase_cord(opened, (gx0, gy0), hint)
-    mask = opened[ty - gy0 : ty - gy0 + th, tx - gx0 : tx - gx0 + tw]
+    mask = open_mask(threshold(image_bgr[ty : ty + th, tx : tx + tw], params), params)
+    erased = erase_cord(mask, (tx, ty), hint)
     # two levels: the blobs' outlines and their holes' (a hole-free lone blob is its own
     # filled region: :func:`_score_blob` reads it from the mask instead of drawing it)
     found, levels = cv2.findContours(mask, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE, offset=(tx, ty))
@@ -2316,9 +2359,9 @@ def _tight_search(
     if len(contours) != 1:
         return None
     # clear of the tight window's sides that are not the image's: the ring of background
-    # around the blob and the tail cut's patch (2 px beyond its box) inside the window
+    # around the blob, the tail cut's patch (2 px beyond its box) and the opening's reach
     bx, by, bw, bh = cv2.boundingRect(contours[0])
-    clear = 3
+    clear = _tight_clear(params, erased)
     lo_x, lo_y = tx + (clear if tx > 0 else 0), ty + (clear if ty > 0 else 0)
     hi_x = tx + tw - (clear if tx + tw < image_wh[0] else 0)
     hi_y = ty + th - (clear if ty + th < image_wh[1] else 0)
@@ -2469,15 +2512,24 @@ def detect(
         window = roi_window(hint, params, width, height)
         if window is not None:
             first = _tight_search(image_bgr, params, hint, window, (width, height))
-            if first is not None:
-                cands, roi_reason = [first], "ok"
-            else:
-                x, y, w, h = window
-                sub = open_mask(threshold(image_bgr[y : y + h, x : x + w], params), params)
-                erase_cord(sub, (x, y), hint)
-                cands, roi_reason = _search(
-                    image_bgr, sub, params, hint, window, (width, height), rejects=rejects
+            if first is not None:  # the lone candidate, centred in the image
+                return DetectResult(
+                    True,
+                    first.pixel,
+                    first.area_px,
+                    "ok",
+                    window,
+                    1,
+                    confidence=calibrated(first.score, first.cut),
+                    score=first.score,
+                    cut=first.cut,
                 )
+            x, y, w, h = window
+            sub = open_mask(threshold(image_bgr[y : y + h, x : x + w], params), params)
+            erase_cord(sub, (x, y), hint)
+            cands, roi_reason = _search(
+                image_bgr, sub, params, hint, window, (width, height), rejects=rejects
+            )
             if cands:
                 best = _choose(cands, (width, height))
                 return DetectResult(

@@ -358,7 +358,9 @@ def test_roi_search_gives_the_full_frame_answer() -> None:
     _x, _y, w, h = roi.roi
     side = DEFAULT.roi_scale * 2 * R  # roi_scale x the expected diameter
     assert w == h and side <= w <= side + 2
-    assert roi.pixel == pytest.approx(full.pixel, abs=1e-9)
+    # tracking takes a clean view's centroid from its outline (``_filled_centroid``: within
+    # 0.011 px of the pixels' moments, which the full frame's acquiring search reads)
+    assert roi.pixel == pytest.approx(full.pixel, abs=0.011)
     assert roi.area_px == full.area_px
 
 
@@ -546,6 +548,53 @@ def test_the_whole_outline_fit_measures_as_the_residuals_do() -> None:
             assert got is None
             refused += 1
     assert answered > 100 and refused > 30
+
+
+def test_tracking_takes_a_clean_views_centroid_from_its_outline(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """While tracking, a clean view's centre (fill and solidity >= ``_CLEAN_FILL``) is its
+    filled region's centroid computed from the outline (``_filled_centroid``): within
+    0.011 px of the region's pixel moments, the same area and confidence, on rendered
+    scenes with the bench's distractors; a view that is not clean (a light cord's slit)
+    keeps the ellipse's centre, untouched by it."""
+    from loadcam.benchmarks.vision import _frames
+    from loadcam.config import Config
+    from loadcam.detect import core
+
+    def by_pixels(contour: np.ndarray, pm: dict[str, float]) -> tuple[float, float]:
+        x, y, w, h = cv2.boundingRect(contour)
+        m = core._blob_moments(contour, x, y, w, h)
+        return x + m["m10"] / m["m00"], y + m["m01"] / m["m00"]
+
+    cfg = Config()
+    used = []
+    fast = core._filled_centroid
+
+    def spy(contour: np.ndarray, pm: dict[str, float]) -> tuple[float, float]:
+        used.append(math.dist(fast(contour, pm), by_pixels(contour, pm)))
+        return fast(contour, pm)
+
+    pairs = []
+    for image, truth, _scene in _frames(cfg, 12, seed=5):
+        u, v = truth["pixel"]
+        hint = Hint((u + 3.0, v - 1.5), R)
+        monkeypatch.setattr(core, "_filled_centroid", spy)
+        got = detect(image, cfg.detect, hint)
+        monkeypatch.setattr(core, "_filled_centroid", by_pixels)
+        pairs.append((got, detect(image, cfg.detect, hint)))
+    assert len(used) >= 6 and max(used) < 0.011
+    for got, want in pairs:
+        assert got.found == want.found and got.area_px == want.area_px
+        assert got.confidence == want.confidence
+        if got.found:
+            assert math.dist(got.pixel, want.pixel) < 0.011
+    img = disc(ground(31), (300.0, 200.0))
+    cv2.line(img, (300, 200), (300, 150), (200, 200, 200), 3)  # a light cord's slit
+    monkeypatch.setattr(core, "_filled_centroid", spy)
+    used.clear()
+    slit = detect(img, DEFAULT, Hint((302.0, 198.0), R))
+    assert slit.found and not used
 
 
 def test_the_region_moments_give_the_binary_centroid_bit_for_bit() -> None:

@@ -681,6 +681,8 @@ def _whole_arc(contour: np.ndarray, centre: tuple[float, float], da: float, db: 
 
 def _share(keep: np.ndarray) -> float:
     """The share of True in a boolean array."""
+    if keep.base is _ALL_KEPT:  # a whole-outline fit's (:func:`_whole_outline_fit`)
+        return 1.0
     return np.count_nonzero(keep) / len(keep)
 
 

@@ -121,3 +121,37 @@ def test_the_count_tells_whether_the_bound_stands_as_the_median_would() -> None:
         for contrast, bound in ((0.6, 60), (1.6, 120), (1.6, 1), (2.5, 200), (0.01, 3)):
             keeps = max(int(contrast * median), 1) >= bound
             assert _median_at_least(sample, _least_keeping(contrast, bound)) == keeps
+
+
+def test_one_channel_read_in_place_never_decides_otherwise(monkeypatch: pytest.MonkeyPatch) -> None:
+    """``exposure_floor`` first reads the green of the sampled pixels in place
+    (``_green_at_least``): it may only say that the bound stands where the sample's count
+    says so, it reads the sample's very pixels when the sides are multiples of the step (and
+    declines otherwise), and it settles most bright frames; the lowered config is the same
+    with it or without it, on frames from dark to bright."""
+    from loadcam.detect import exposure
+
+    rng = np.random.default_rng(12)
+    settled = lowered = 0
+    dark, light = Config().detect, WHITE.detect
+    for _ in range(300):
+        h, w = (int(rng.integers(2, 20)) * 16 for _ in range(2))
+        if rng.uniform() < 0.2:
+            h, w = h + int(rng.integers(1, 16)), w + int(rng.integers(1, 16))
+        base = rng.integers(0, 256, 3)
+        image = rng.normal(base, rng.uniform(1, 60), (h, w, 3))
+        image = np.clip(image, 0, 255).astype(np.uint8)
+        if h % 16 == 0 and w % 16 == 0:
+            assert np.array_equal(exposure._sample(image), image[::16, ::16])
+        else:
+            assert not exposure._green_at_least(image, 1)
+        for m in (1, 40, 120, 200, 255):
+            if exposure._green_at_least(image, m):
+                settled += 1
+                assert exposure._median_at_least(exposure._sample(image), m)
+        got = [exposure_floor(image, p) for p in (dark, light)]
+        lowered += sum(g is not p for g, p in zip(got, (dark, light)))
+        monkeypatch.setattr(exposure, "_green_at_least", lambda *a: False)
+        assert [exposure_floor(image, p) for p in (dark, light)] == got
+        monkeypatch.undo()
+    assert settled > 300 and lowered > 10  # the lowered configs too

@@ -67,6 +67,21 @@ def _median_at_least(sample: np.ndarray, m: int) -> bool:
     return below <= (sample.shape[0] * sample.shape[1]) // 2
 
 
+def _green_at_least(image_bgr: np.ndarray, m: int) -> bool:
+    """True when the sample's median V is surely >= m (:func:`_median_at_least`), told
+    from one channel of its pixels read in place (no sample made): a pixel with V < m has
+    every channel < m, so when at most half the sampled pixels have G < m, at most half
+    have V < m. False when that does not settle it (then the sample decides) or when the
+    sample is not every ``_MEDIAN_STEP``-th pixel (sides not multiples of it: the nearest
+    resize then picks others). A frame of bench vision, 640x480: ~15k instructions against
+    the sample's and count's ~80k."""
+    h, w = image_bgr.shape[:2]
+    if h % _MEDIAN_STEP or w % _MEDIAN_STEP:
+        return False
+    green = image_bgr[::_MEDIAN_STEP, ::_MEDIAN_STEP, 1]
+    return int(np.count_nonzero(green < m)) <= (green.shape[0] * green.shape[1]) // 2
+
+
 def exposure_floor(image_bgr: np.ndarray, params: DetectConfig) -> DetectConfig:
     """``params`` with the V bound that the exposure moves lowered with the frame's median V:
     a light load's floor (``hsv_lo`` V > 0) to ``v_floor_contrast`` x the median, a dark
@@ -77,10 +92,14 @@ def exposure_floor(image_bgr: np.ndarray, params: DetectConfig) -> DetectConfig:
     if contrast <= 0:
         return params
     bound = floor if floor > 0 else ceiling
+    least = _least_keeping(contrast, bound)
+    # most frames keep the configured bound: told by one channel read in place, else by
+    # one count over the sample (a 640x480 frame of bench vision, one core: ~10 us with the
+    # count, ~17 us with the median)
+    if 0 < least <= 255 and _green_at_least(image_bgr, least):
+        return params
     sample = _sample(image_bgr)
-    # most frames keep the configured bound: told by one count over the sample (a 640x480
-    # frame of bench vision, one core: ~10 us with the count, ~17 us with the median)
-    if _median_at_least(sample, _least_keeping(contrast, bound)):
+    if _median_at_least(sample, least):
         return params
     lowered = max(int(contrast * _median_v(sample)), 1)
     if lowered >= bound:

@@ -62,7 +62,7 @@ def test_erase_cord_clears_the_cord_beyond_the_rim_only():
     mask[40:60, 10:90] = 255  # a bar along the cord's image and beyond
     # from the load's top to the attachment, 2 px wide there, 10 px here
     cord = np.array([(50.0, 50.0, 2.0), (30.0, 50.0, 6.0), (10.0, 50.0, 10.0)])
-    hint = Hint((50.0, 50.0), 20.0, cord_image=cord)
+    hint = Hint(cord_image=cord, cord_disc=(50.0, 50.0, 20.0))  # the disc kept: centre, radius
     erase_cord(mask, (0, 0), hint)
     assert mask[50, 40] == 255  # inside the disc: left alone
     assert mask[50, 25] == 0  # the cord's image beyond the rim: cleared

@@ -98,11 +98,13 @@ class Hint:
     # the cord's colour (B, G, R; ``load.cable_rgb``), for the cord-across gate
     # (``detect.min_cord_across``); None if unknown.
     cord_bgr: tuple[int, int, int] | None = None
-    # the cord's image for the load at ``predicted_px`` (N x 3: u, v, width px, from the
-    # load's top towards the attachment point, as ``cord_at`` gives it, over the tracking
-    # window); tracking erases it from the mask beyond the predicted rim
-    # (:func:`erase_cord`). None when not tracking or the cord is not seen.
+    # the cord's image for the load at ``cord_disc`` (N x 3: u, v, width px, from the load's
+    # top towards the attachment point, as ``cord_at`` gives it, over the tracking window),
+    # erased from the mask beyond that disc (u, v, radius px: the predicted load while
+    # tracking, an acquired one whose centre is looked for again) (:func:`erase_cord`).
+    # None when the cord is not seen or cannot join the load's blob.
     cord_image: np.ndarray | None = None
+    cord_disc: tuple[float, float, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -2259,7 +2261,7 @@ def _cord_box_apart(cord: np.ndarray, box: tuple[int, int, int, int]) -> bool:
 def erase_cord(mask: np.ndarray, origin: tuple[int, int], hint: Hint) -> bool:
     """Clear, in ``mask`` (a window whose top-left pixel is ``origin``), the cord's image
     (``Hint.cord_image``, 1 px wider each side, with a round end where it stops) beyond a
-    disc just inside the predicted rim. The cord hangs in front of everything, so whatever
+    disc just inside the rim of ``Hint.cord_disc``. The cord hangs in front of everything, so whatever
     its pixels are there, they are not the load's rim: a cord of the load's colour would
     join its blob and pull the centre (a camera just above the attachment sees the cord's
     near end, a few centimetres from the lens, as wide as the load beside it). Inside the
@@ -2267,10 +2269,11 @@ def erase_cord(mask: np.ndarray, origin: tuple[int, int], hint: Hint) -> bool:
     leaves in the rim is not fitted (:func:`_off_cord`), and a rim kept whole at the
     prediction would keep the bias of the frame before. Returns whether the cord's image
     reaches the window (then it was cleared)."""
-    cord, centre, radius = hint.cord_image, hint.predicted_px, hint.expected_radius_px
+    cord, disc = hint.cord_image, hint.cord_disc
     h, w = mask.shape[:2]
-    if cord is None or len(cord) < 2 or centre is None or not radius:
+    if cord is None or len(cord) < 2 or disc is None or not disc[2] > 0:
         return False
+    centre, radius = (disc[0], disc[1]), disc[2]
     if _cord_box_apart(cord, (origin[0], origin[1], w, h)):
         return False
     xy = cord[:, :2] - np.asarray(origin, float)
@@ -2505,6 +2508,8 @@ def _search_boxes(
         if acquiring and any(_certain(c, (width, height)) for c in cands):
             break
         sub = open_mask(threshold(image_bgr[y : y + h, x : x + w], params), params)
+        if hint is not None:
+            erase_cord(sub, (x, y), hint)
         found, reason = _search(
             image_bgr, sub, params, hint, (x, y, w, h), (width, height), merged, rejects
         )
@@ -2575,6 +2580,8 @@ def detect(
         cands, reason = _search_boxes(image_bgr, params, hint, windows, rejects)
     else:
         mask = open_mask(threshold(image_bgr, params), params)
+        if hint is not None:
+            erase_cord(mask, (0, 0), hint)
         cands, reason = _search(
             image_bgr, mask, params, hint, (0, 0, width, height), (width, height), rejects=rejects
         )

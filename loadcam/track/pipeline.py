@@ -309,6 +309,7 @@ class Tracker:
             cord_at=cord_at if seen else None,
             cord_bgr=self._cord_bgr if seen else None,
             cord_image=cord,
+            cord_disc=None if cord is None or pixel is None else (pixel[0], pixel[1], radius),
         )
 
     def _clear_of_cord(
@@ -319,10 +320,10 @@ class Tracker:
         params: DetectConfig,
         result: DetectResult,
     ) -> DetectResult:
-        """An acquired load's centre looked for again, twice at most, as if tracked where it
-        was found, when its cord is wide where it leaves the rim (its near end, beside the
-        lens, in view next to the load): a cord of the load's colour joins its blob there,
-        and the tracking search erases it (:func:`loadcam.detect.core.erase_cord`)."""
+        """An acquired load's centre looked for again, twice at most, with its cord's image
+        erased beyond the disc found (:func:`loadcam.detect.core.erase_cord`), when the cord
+        is wide where it leaves the rim (its near end, beside the lens, in view next to the
+        load): a cord of the load's colour joins its blob there."""
         for _ in range(_CORD_LOOKS):
             if not result.found or result.pixel is None:
                 return result
@@ -335,7 +336,12 @@ class Tracker:
             hint = self.hint(frame, attitude, gimbal, est.load_ned_m)
             if not _wide_beside(hint, params):
                 return result
-            again = detect(frame.image, params, dataclasses.replace(hint, fallback=False))
+            # the acquiring search again (its merged and tail searches, its gates), the
+            # cord erased beyond the disc found
+            disc = (result.pixel[0], result.pixel[1], hint.expected_radius_px or 0.0)
+            again = detect(
+                frame.image, params, dataclasses.replace(hint, predicted_px=None, cord_disc=disc)
+            )
             if not again.found or again.pixel is None:
                 return result
             # the centre only: whether it is the load, and how sure, was the acquiring

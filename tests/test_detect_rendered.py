@@ -12,7 +12,7 @@ import pytest
 
 from loadcam.benchmarks.accuracy import LOAD_COLOURS, variation_scene, variation_scenes
 from loadcam.config import Config
-from loadcam.detect import Hint, detect
+from loadcam.detect import Hint, core, detect
 from loadcam.detect.tuning import explain_miss
 from loadcam.geometry import Rig, camera_from_config, load_from_swing, pixel_from_load
 from loadcam.render import GroundPatch, Scene, render
@@ -355,3 +355,49 @@ def test_a_patch_cut_by_the_image_edge_does_not_hide_the_load(seed: int, index: 
     ... is outside the image"); a candidate centred in the image is now preferred, and the
     merged search runs when there is none."""
     _assert_found_within(seed, index, 0.5, flat=True)
+
+
+def _found_off_by(seed: int, index: int) -> float:
+    """Scene ``index`` of tuning seed ``seed`` with the look-alikes in the load's colour
+    (:func:`variation_scenes`), acquired: the angle (deg) between the answer's direction
+    and the load's (>= 70 % of whose disc is in view)."""
+    cfg, sc = _variation(seed, index, flat=True)
+    image, truth = render(sc, cfg)
+    assert truth["visible_fraction"] >= 0.7
+    msg = Tracker(cfg).process(Frame(image, 0, 0, attitude=sc.attitude, gimbal_rad=sc.gimbal_rad))
+    assert msg.valid, msg.reason
+    assert msg.load_ned_m is not None
+    va, vb = np.asarray(msg.load_ned_m), np.asarray(sc.load_ned_m)
+    return math.degrees(
+        math.acos(min(1.0, float(va @ vb / np.linalg.norm(va) / np.linalg.norm(vb))))
+    )
+
+
+# Loads of the tuning seeds merged with a look-alike of their own colour (a lid, a sheet):
+# the union's ellipse passed the gates weakly (score 0.35-0.44, 1.40-1.78 x the expected
+# area, 0.55-0.72 of its outline on it), so the merged search never ran and the answer was
+# the union's centre, 10-17 px (1.06-1.70 deg) off. Now a weak pass that looks merged is
+# searched for the load's rim (``_may_be_merged``): found 0.04-0.21 px from the truth. 7/707's
+# cord is wide beside it, so the tracker looks for its centre again (``_clear_of_cord``), and
+# that look must split the rim out too.
+@pytest.mark.parametrize("seed,index", [(7, 53), (10, 993), (12, 744), (17, 826), (7, 707)])
+def test_a_load_merged_with_a_look_alike_of_its_colour_is_split_out(
+    seed: int, index: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    assert _found_off_by(seed, index) < 0.1
+    monkeypatch.setattr(core, "_SPLIT_SCORE", 0.0)  # the premise: the union alone is > 1 deg off
+    assert _found_off_by(seed, index) > 1.0
+
+
+# Loads found alone but larger than the expected size (1.37-1.49 x, near the image's edge)
+# pass at 0.77-0.79 with every outline point on their ellipse: no merge, and the rim search
+# in their outline would move the answer to a wrong place (both > 1 deg off with the score
+# bound lifted to 0.9 and no ``_SPLIT_INLIERS`` bound).
+@pytest.mark.parametrize("seed,index", [(8, 931), (12, 516)])
+def test_a_lone_load_larger_than_expected_is_not_split(
+    seed: int, index: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    assert _found_off_by(seed, index) < 0.1
+    monkeypatch.setattr(core, "_SPLIT_INLIERS", 1.01)
+    monkeypatch.setattr(core, "_SPLIT_SCORE", 0.9)
+    assert _found_off_by(seed, index) > 1.0

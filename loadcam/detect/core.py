@@ -1915,6 +1915,34 @@ def _tail_pieces(
     return best
 
 
+# A blob that passes weakly may be the load merged with a look-alike of its colour, the
+# union fitted as one ellipse (found > 1 deg off). While acquiring, such a pass is searched
+# for the load's rim as a merged blob is (``_recover_merged``), and a rim that the sphere's
+# gates take replaces the union: its score below _SPLIT_SCORE, its fitted ellipse at least
+# _SPLIT_SIZE x the expected area, and under _SPLIT_INLIERS of its outline on that ellipse
+# (part of the outline follows something else). On the tuning seeds 7-18 (our renderer) the
+# 16 unions whose merged search finds the load had score 0.33-0.53, size 1.40-1.78 and
+# inliers 0.50-0.78. Loads found alone but larger than expected (near the image's edge,
+# through the lens) fit their ellipse with inliers 0.99-1.0: with the score bound at 0.9
+# and no inlier bound, two of them (score 0.77-0.79) lost their answer to a rim in their
+# outline, and three at 0.68-0.69 had theirs replaced by a rim (right, but a guess where
+# no merge is seen).
+_SPLIT_SCORE = 0.7
+_SPLIT_SIZE = 1.3
+_SPLIT_INLIERS = 0.9
+
+
+def _may_be_merged(cand: Candidate) -> bool:
+    """Whether a passing candidate looks like a load merged with a look-alike of its
+    colour (the constants above)."""
+    f = cand.factors or {}
+    return (
+        cand.score < _SPLIT_SCORE
+        and f.get("size_ratio_raw", 1.0) >= _SPLIT_SIZE
+        and f.get("inliers_raw", 1.0) < _SPLIT_INLIERS
+    )
+
+
 def _search(
     image_bgr: np.ndarray,
     mask: np.ndarray,
@@ -1929,6 +1957,8 @@ def _search(
 ) -> tuple[list[Candidate], str]:
     """Steps 5-6 on one (opened) mask covering ``window`` (x, y, w, h) of the image: the
     candidates that pass every gate, and the reason of the best rejected blob when none does.
+    While acquiring, a weak pass that looks like the load merged with a look-alike
+    (:func:`_may_be_merged`) is replaced by the load's rim in it when one is found.
     Blobs that may hide a merged load are searched when nothing passed, or handed to
     ``merged_out`` (for the caller to search once every window was seen). ``contours``: the
     mask's external contours in image coordinates, when the caller has found them; ``lone``:
@@ -2033,6 +2063,12 @@ def _search(
         if cand.area_px > max_area:
             best_stage = max(best_stage, _STAGE["too_big"])
             continue
+        if acquiring and radius and params.merged_fit and _may_be_merged(cand):
+            # a weak pass of a union: the load's rim in it, if the sphere's gates take one
+            split = _recover_merged(image_bgr, [(c, radius, window, mask)], image_wh, params, hint)
+            split = [s for s in split if _inside(s, image_wh)]
+            if split:
+                cand = split[0]
         out.append(cand)
     if merged_out is not None:
         merged_out += [(c, radius, window, mask) for c, radius in merged]

@@ -24,17 +24,17 @@ FIT = {
     "seeds": [7, 8, 9, 10, 11, 12],
     "scenes": 6000,
     "detections": 3594,
-    "wrong": 17,
+    "wrong": 8,
 }
 # (mean raw score of an isotonic block, probability right), raw score ascending
 WHOLE: tuple[tuple[float, float], ...] = (
-    (0.4699, 0.6613),
-    (0.8707, 0.9995),
+    (0.576, 0.9516),
+    (0.8716, 0.9995),
     (0.908, 0.9995),
 )
 CUT: tuple[tuple[float, float], ...] = (
-    (0.1613, 0.9194),
-    (0.2517, 0.9711),
+    (0.1599, 0.9194),
+    (0.2463, 0.9735),
     (0.8309, 0.9959),
     (0.8908, 0.9973),
 )

@@ -261,7 +261,7 @@ def _with_hsv(cfg: Config, hsv_lo: Any, hsv_hi: Any) -> Config:
 _CORD_ADVICE_SHARE, _CORD_ADVICE_MIN = 0.3, 3
 
 
-def _cord_advice(cfg: Config, frames: list[Any], results: list[Any], ev: Any) -> None:
+def _cord_advice(cfg: Config, frames: list[Any], results: list[Any]) -> None:
     """When many misses fell for want of a cord seen, say so, and what the recording gives
     with ``load.cable_visible: false`` (the detector then takes no evidence from the cord):
     a camera that does not see the cable, or a ``load.cable_rgb`` that is not its colour."""
@@ -381,7 +381,7 @@ def run(args: argparse.Namespace) -> int:
                 print(f"tune: misses by gate: {text}")
             else:
                 print("tune: no miss had a rejected blob (nothing in the HSV range, or no miss)")
-            _cord_advice(cfg, frames, results, ev)
+            _cord_advice(cfg, frames, results)
         if args.sheet:
             sheet = contact_sheet(frames, msgs, cfg.detect, samples=args.samples)
             if not cv2.imwrite(args.sheet, sheet):

@@ -2275,10 +2275,10 @@ def tight_window(hint: Hint, window: tuple[int, int, int, int]) -> tuple[int, in
     return x0, y0, x1 - x0, y1 - y0
 
 
-# erase_cord clears the cord down to this far (px) inside the predicted rim, so that it
-# leaves no bump beyond the load's rim for the tracker's prediction error (under 0.5 px on a
-# pendulum at 30 fps) and the rim's blur; the notch it leaves there is not fitted
-# (:func:`_off_cord`).
+# erase_cord clears the cord down to this far (px) inside the rim of Hint.cord_disc (the
+# prediction while tracking), so that it leaves no bump beyond the load's rim for the
+# tracker's prediction error (under 0.5 px on a pendulum at 30 fps) and the rim's blur; the
+# notch it leaves there is not fitted (:func:`_off_cord`).
 _CORD_NOTCH_PX = 2.0
 # An outline point within this much (px) of the cord's image is the cord's, not the rim's.
 _CORD_EDGE_PX = 1.5
@@ -2297,13 +2297,13 @@ def _cord_box_apart(cord: np.ndarray, box: tuple[int, int, int, int]) -> bool:
 def erase_cord(mask: np.ndarray, origin: tuple[int, int], hint: Hint) -> bool:
     """Clear, in ``mask`` (a window whose top-left pixel is ``origin``), the cord's image
     (``Hint.cord_image``, 1 px wider each side, with a round end where it stops) beyond a
-    disc just inside the rim of ``Hint.cord_disc``. The cord hangs in front of everything, so whatever
-    its pixels are there, they are not the load's rim: a cord of the load's colour would
-    join its blob and pull the centre (a camera just above the attachment sees the cord's
-    near end, a few centimetres from the lens, as wide as the load beside it). Inside the
-    disc the mask is left alone (the cord hides the load like any occluder); the notch it
-    leaves in the rim is not fitted (:func:`_off_cord`), and a rim kept whole at the
-    prediction would keep the bias of the frame before. Returns whether the cord's image
+    disc just inside the rim of ``Hint.cord_disc``. The cord hangs in front of everything,
+    so whatever its pixels are there, they are not the load's rim: a cord of the load's
+    colour would join its blob and pull the centre (a camera just above the attachment sees
+    the cord's near end, a few centimetres from the lens, as wide as the load beside it).
+    Inside the disc the mask is left alone (the cord hides the load like any occluder); the
+    notch it leaves in the rim is not fitted (:func:`_off_cord`), and a rim kept whole at
+    the prediction would keep the bias of the frame before. Returns whether the cord's image
     reaches the window (then it was cleared)."""
     cord, disc = hint.cord_image, hint.cord_disc
     h, w = mask.shape[:2]
@@ -2398,10 +2398,10 @@ def _tight_search(
     its own pixels (and the cord erased, :func:`erase_cord`). A lone blob clear of its sides
     (:func:`_tight_clear`: beyond where the window's border can change its opening), whose
     measures read only pixels inside it, is the blob the ROI window's search meets, pixel
-    for pixel, scored alike. Another blob of the ROI window would lie wholly outside the tight one, and could only be
-    ranked before it (nearer the prediction by its box's centre) by surrounding it, far too
-    big to pass. Returns that candidate, or None when any of this does not hold (then the
-    ROI window is searched as before)."""
+    for pixel, scored alike. Another blob of the ROI window would lie wholly outside the
+    tight one, and could only be ranked before it (nearer the prediction by its box's
+    centre) by surrounding it, far too big to pass. Returns that candidate, or None when any
+    of this does not hold (then the ROI window is searched as before)."""
     tight = tight_window(hint, window)
     if tight is None:
         return None

@@ -139,7 +139,8 @@ _CORD_LOOKS, _CORD_SETTLED_PX = 2, 0.1
 
 def _wide_beside(hint: Hint, params: DetectConfig) -> bool:
     """Whether the cord's image (``hint.cord_image``) is wider than the opening's kernel
-    (which removes a thinner one) within 1.5 radii of the load's centre."""
+    (which removes a thinner one) within 1.5 radii of its first point, the load's top (seen
+    from above, near the centre of its disc)."""
     cord, radius = hint.cord_image, hint.expected_radius_px
     if cord is None or not radius:
         return False
